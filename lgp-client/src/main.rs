@@ -1,0 +1,2 @@
+//! `lgp`: the R-LGP command-line tool.
+fn main() {}

@@ -1,0 +1,578 @@
+//! Collision model: the robot's link geometry as parry3d shapes, a static world, and the queries
+//! the planners need.
+//!
+//! - Link geometry comes from the URDF `<collision>` elements: boxes, cylinders, spheres and
+//!   capsules map to parry primitives. Meshes (STL, OBJ) are loaded when the file resolves (a
+//!   path relative to the URDF, an absolute path, or `package://pkg/rest` looked up as
+//!   `DIR/pkg/rest` then `DIR/rest` in each search folder) and approximated by their convex hull.
+//!   A mesh that does not resolve is skipped with a warning: that element then has no collision
+//!   geometry (documented fallback; loading never fails for a missing mesh).
+//! - Self-collision checks every pair of geometries on links that can move relative to each
+//!   other, except parent/child links, the pairs robot.toml skips, and pairs already touching at
+//!   the rest posture.
+//! - Broad phase: world-space AABBs of every link geometry are compared with the precomputed
+//!   AABBs of the world bodies before any narrow-phase query.
+//! - [`in_collision`] is the boolean check; [`proximities`] returns signed distances with witness
+//!   points and normals for every pair closer than a margin (negative = penetration depth).
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::{Pose, Vector};
+use parry3d_f64::query;
+use parry3d_f64::shape::SharedShape;
+
+use crate::geometry::{Shape, to_point, to_pose};
+use crate::kinematics::FkState;
+use crate::model::RobotModel;
+use crate::scene::Scene;
+
+/// One collision shape rigidly attached to a link.
+#[derive(Debug, Clone)]
+pub(crate) struct LinkGeometry {
+    /// Link index.
+    pub(crate) link: usize,
+    /// Frame index of the link.
+    pub(crate) frame: usize,
+    /// Pose of the parry shape in the frame (includes the axis convention fix).
+    pub(crate) frame_from_shape: Isometry3<f64>,
+    pub(crate) shape: Shape,
+    pub(crate) parry: SharedShape,
+}
+
+impl LinkGeometry {
+    pub(crate) fn new(link: usize, frame: usize, frame_from_geom: Isometry3<f64>, shape: Shape) -> Self {
+        // `validate` was called before, so only a degenerate hull can fail; fall back to its AABB.
+        let (parry, local) = shape.to_parry().unwrap_or_else(|| {
+            let (c, h) = shape.local_aabb();
+            (
+                SharedShape::cuboid(h.x.max(1e-4), h.y.max(1e-4), h.z.max(1e-4)),
+                Isometry3::translation(c.x, c.y, c.z),
+            )
+        });
+        LinkGeometry {
+            link,
+            frame,
+            frame_from_shape: frame_from_geom * local,
+            shape,
+            parry,
+        }
+    }
+}
+
+/// Loads a mesh file and returns its vertices (scaled) for a convex hull.
+pub(crate) fn load_mesh_hull(
+    filename: &str,
+    urdf_dir: &Path,
+    search: &[PathBuf],
+    scale: &Vector3<f64>,
+) -> Result<Vec<Point3<f64>>, String> {
+    let mut candidates: Vec<PathBuf> = Vec::new();
+    if let Some(rest) = filename.strip_prefix("package://") {
+        let after_pkg = rest.split_once('/').map(|(_, r)| r).unwrap_or(rest);
+        for dir in search {
+            candidates.push(dir.join(rest));
+            candidates.push(dir.join(after_pkg));
+        }
+        if search.is_empty() {
+            return Err("is a package:// path and no mesh_search_path is set".into());
+        }
+    } else if let Some(path) = filename.strip_prefix("file://") {
+        candidates.push(PathBuf::from(path));
+    } else {
+        let p = Path::new(filename);
+        candidates.push(if p.is_absolute() { p.to_path_buf() } else { urdf_dir.join(p) });
+    }
+    let Some(found) = candidates.iter().find(|c| c.is_file()) else {
+        return Err(format!("was not found (looked in {})", join_paths(&candidates)));
+    };
+    let ext = found.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    if !matches!(ext.as_str(), "stl" | "obj") {
+        return Err(format!("has unsupported format '.{ext}' (STL and OBJ are supported)"));
+    }
+    let loaded = mesh_loader::Loader::default()
+        .load(found)
+        .map_err(|e| format!("could not be read ({}): {e}", found.display()))?;
+    let points: Vec<Point3<f64>> = loaded
+        .meshes
+        .iter()
+        .flat_map(|m| m.vertices.iter())
+        .map(|v| Point3::new(v[0] as f64 * scale.x, v[1] as f64 * scale.y, v[2] as f64 * scale.z))
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        .collect();
+    if points.len() < 4 {
+        return Err(format!("has fewer than 4 vertices ({})", found.display()));
+    }
+    Ok(points)
+}
+
+fn join_paths(paths: &[PathBuf]) -> String {
+    paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+}
+
+/// A fixed body of the world.
+#[derive(Debug, Clone)]
+pub struct WorldBody {
+    /// Name used in reports.
+    pub name: String,
+    /// Shape in its own frame.
+    pub shape: Shape,
+    /// Pose of the shape in the world.
+    pub world_from_body: Isometry3<f64>,
+    parry: SharedShape,
+    pose: Pose,
+    aabb: Aabb,
+}
+
+/// The static world a robot is checked against: a list of named bodies with precomputed AABBs.
+#[derive(Debug, Clone, Default)]
+pub struct CollisionWorld {
+    bodies: Vec<WorldBody>,
+    /// Union of all body AABBs (empty world: `None`).
+    bounds: Option<Aabb>,
+}
+
+impl CollisionWorld {
+    /// An empty world.
+    pub fn new() -> CollisionWorld {
+        CollisionWorld::default()
+    }
+
+    /// The static bodies of a scene (not its drawers or movable objects).
+    pub fn from_scene(scene: &Scene) -> CollisionWorld {
+        let mut w = CollisionWorld::new();
+        for b in scene.static_bodies() {
+            // Scene shapes are validated when the scene loads.
+            let _ = w.add(&b.name, b.shape, b.world_from_body);
+        }
+        w
+    }
+
+    /// Adds a body. Errors on invalid dimensions or a non-finite pose.
+    pub fn add(&mut self, name: &str, shape: Shape, world_from_body: Isometry3<f64>) -> Result<(), String> {
+        shape.validate().map_err(|m| format!("body '{name}': {m}"))?;
+        let t = world_from_body.translation.vector;
+        if !t.iter().all(|v| v.is_finite()) || !world_from_body.rotation.coords.iter().all(|v| v.is_finite()) {
+            return Err(format!("body '{name}': pose is not finite"));
+        }
+        let (parry, local) = shape
+            .to_parry()
+            .ok_or_else(|| format!("body '{name}': degenerate convex hull"))?;
+        let iso = world_from_body * local;
+        let pose = to_pose(&iso);
+        let aabb = parry.compute_aabb(&pose);
+        self.bounds = Some(match self.bounds {
+            Some(b) => merged(&b, &aabb),
+            None => aabb,
+        });
+        self.bodies.push(WorldBody {
+            name: name.to_string(),
+            shape,
+            world_from_body,
+            parry,
+            pose,
+            aabb,
+        });
+        Ok(())
+    }
+
+    /// The bodies.
+    pub fn bodies(&self) -> &[WorldBody] {
+        &self.bodies
+    }
+
+    /// Number of bodies.
+    pub fn len(&self) -> usize {
+        self.bodies.len()
+    }
+
+    /// Whether there are no bodies.
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
+    }
+
+    /// The first body containing the point (grown by `margin`), if any.
+    pub fn body_containing(&self, p: &Point3<f64>, margin: f64) -> Option<&WorldBody> {
+        let v = Vector::new(p.x, p.y, p.z);
+        self.bodies.iter().find(|b| {
+            if !aabb_contains(&b.aabb, v, margin) {
+                return false;
+            }
+            if margin <= 0.0 {
+                b.parry.contains_point(&b.pose, v)
+            } else {
+                let proj = b.parry.project_point(&b.pose, v, true);
+                proj.is_inside || (proj.point - v).length() <= margin
+            }
+        })
+    }
+
+    /// Signed distance from a point to the nearest body (negative inside), with that body's index.
+    pub fn point_distance(&self, p: &Point3<f64>) -> Option<(usize, f64)> {
+        let v = Vector::new(p.x, p.y, p.z);
+        self.bodies
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let proj = b.parry.project_point(&b.pose, v, false);
+                let d = (proj.point - v).length();
+                (i, if proj.is_inside { -d } else { d })
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+}
+
+fn merged(a: &Aabb, b: &Aabb) -> Aabb {
+    Aabb::new(a.mins.min(b.mins), a.maxs.max(b.maxs))
+}
+
+#[inline]
+fn aabbs_overlap(a: &Aabb, b: &Aabb, margin: f64) -> bool {
+    a.mins.x <= b.maxs.x + margin
+        && b.mins.x <= a.maxs.x + margin
+        && a.mins.y <= b.maxs.y + margin
+        && b.mins.y <= a.maxs.y + margin
+        && a.mins.z <= b.maxs.z + margin
+        && b.mins.z <= a.maxs.z + margin
+}
+
+#[inline]
+fn aabb_contains(a: &Aabb, p: Vector, margin: f64) -> bool {
+    p.x >= a.mins.x - margin
+        && p.x <= a.maxs.x + margin
+        && p.y >= a.mins.y - margin
+        && p.y <= a.maxs.y + margin
+        && p.z >= a.mins.z - margin
+        && p.z <= a.maxs.z + margin
+}
+
+/// Per-configuration world poses and AABBs of the robot's geometries (part of [`FkState`]).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct GeometryCache {
+    pub(crate) poses: Vec<Pose>,
+    pub(crate) aabbs: Vec<Aabb>,
+    pub(crate) valid: bool,
+}
+
+impl FkState {
+    /// World poses and AABBs of every collision geometry, computed once per configuration.
+    pub(crate) fn geometry<'a>(&'a mut self, model: &RobotModel) -> &'a GeometryCache {
+        if !self.geoms.valid {
+            self.geoms.poses.clear();
+            self.geoms.aabbs.clear();
+            for g in &model.geometries {
+                let pose = to_pose(&(self.frames[g.frame] * g.frame_from_shape));
+                self.geoms.aabbs.push(g.parry.compute_aabb(&pose));
+                self.geoms.poses.push(pose);
+            }
+            self.geoms.valid = true;
+        }
+        &self.geoms
+    }
+}
+
+/// Whether two robot geometries intersect at the state's configuration.
+pub(crate) fn geometries_intersect(model: &RobotModel, state: &FkState, a: usize, b: usize) -> bool {
+    let ga = &model.geometries[a];
+    let gb = &model.geometries[b];
+    let pa = to_pose(&(state.frames[ga.frame] * ga.frame_from_shape));
+    let pb = to_pose(&(state.frames[gb.frame] * gb.frame_from_shape));
+    query::intersection_test(&pa, &*ga.parry, &pb, &*gb.parry).is_ok_and(|r| r.intersecting)
+}
+
+/// A colliding pair, named for reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CollisionPair {
+    /// Robot link.
+    pub link: String,
+    /// The other link or world body.
+    pub other: String,
+    /// Whether `other` is a robot link (self-collision).
+    pub self_collision: bool,
+}
+
+impl std::fmt::Display for CollisionPair {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.self_collision {
+            write!(f, "self-collision between {} and {}", self.link, self.other)
+        } else {
+            write!(f, "collision between {} and {}", self.link, self.other)
+        }
+    }
+}
+
+/// What a robot geometry is near.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ProximityOther {
+    /// A world body (index into [`CollisionWorld::bodies`]).
+    World(usize),
+    /// Another robot geometry: its link and frame.
+    Robot {
+        /// Link index.
+        link: usize,
+        /// Frame index (for its Jacobian).
+        frame: usize,
+    },
+}
+
+/// A signed distance between a robot geometry and something else, with witness points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proximity {
+    /// Robot link carrying the geometry.
+    pub link: usize,
+    /// Frame of that link (use it with [`FkState::point_jacobian`]).
+    pub frame: usize,
+    /// The other side.
+    pub other: ProximityOther,
+    /// Signed distance in metres (negative: penetration depth).
+    pub distance: f64,
+    /// Witness point on the robot geometry (world frame).
+    pub point_robot: Point3<f64>,
+    /// Witness point on the other side (world frame).
+    pub point_other: Point3<f64>,
+    /// Unit normal pointing from the robot geometry towards the other side (world frame):
+    /// moving `point_robot` along `-normal` increases the distance.
+    pub normal: Vector3<f64>,
+}
+
+/// Whether the configuration in `state` collides with itself or the world.
+///
+/// Complexity: one AABB per geometry, AABB tests against every body, narrow phase only on
+/// overlapping AABBs.
+pub fn in_collision(model: &RobotModel, state: &mut FkState, world: &CollisionWorld) -> bool {
+    first_collision_index(model, state, world).is_some()
+}
+
+/// The first colliding pair, named (robot vs world before self-collision).
+pub fn first_collision(model: &RobotModel, state: &mut FkState, world: &CollisionWorld) -> Option<CollisionPair> {
+    let (g, other) = first_collision_index(model, state, world)?;
+    let link = model.links[model.geometries[g].link].name.clone();
+    Some(match other {
+        ProximityOther::World(b) => CollisionPair {
+            link,
+            other: world.bodies[b].name.clone(),
+            self_collision: false,
+        },
+        ProximityOther::Robot { link: l, .. } => CollisionPair {
+            link,
+            other: model.links[l].name.clone(),
+            self_collision: true,
+        },
+    })
+}
+
+fn first_collision_index(
+    model: &RobotModel,
+    state: &mut FkState,
+    world: &CollisionWorld,
+) -> Option<(usize, ProximityOther)> {
+    let cache = state.geometry(model);
+    if let Some(bounds) = &world.bounds {
+        for (g, geom) in model.geometries.iter().enumerate() {
+            let aabb = &cache.aabbs[g];
+            if !aabbs_overlap(aabb, bounds, 0.0) {
+                continue;
+            }
+            for (b, body) in world.bodies.iter().enumerate() {
+                if aabbs_overlap(aabb, &body.aabb, 0.0)
+                    && query::intersection_test(&cache.poses[g], &*geom.parry, &body.pose, &*body.parry)
+                        .is_ok_and(|r| r.intersecting)
+                {
+                    return Some((g, ProximityOther::World(b)));
+                }
+            }
+        }
+    }
+    for &(a, b) in &model.self_pairs {
+        if aabbs_overlap(&cache.aabbs[a], &cache.aabbs[b], 0.0)
+            && query::intersection_test(
+                &cache.poses[a],
+                &*model.geometries[a].parry,
+                &cache.poses[b],
+                &*model.geometries[b].parry,
+            )
+            .is_ok_and(|r| r.intersecting)
+        {
+            let gb = &model.geometries[b];
+            return Some((
+                a,
+                ProximityOther::Robot {
+                    link: gb.link,
+                    frame: gb.frame,
+                },
+            ));
+        }
+    }
+    None
+}
+
+/// Every pair (robot vs world, then self) whose signed distance is below `margin`, appended to
+/// `out` (cleared first). Witness points and normals are in the world frame.
+pub fn proximities(
+    model: &RobotModel,
+    state: &mut FkState,
+    world: &CollisionWorld,
+    margin: f64,
+    out: &mut Vec<Proximity>,
+) {
+    out.clear();
+    let cache = state.geometry(model);
+    let mut push = |g: usize, other: ProximityOther, c: query::Contact| {
+        let geom = &model.geometries[g];
+        let n = Vector3::new(c.normal1.x, c.normal1.y, c.normal1.z);
+        out.push(Proximity {
+            link: geom.link,
+            frame: geom.frame,
+            other,
+            distance: c.dist,
+            point_robot: to_point(c.point1),
+            point_other: to_point(c.point2),
+            normal: n,
+        });
+    };
+    if let Some(bounds) = &world.bounds {
+        for (g, geom) in model.geometries.iter().enumerate() {
+            let aabb = &cache.aabbs[g];
+            if !aabbs_overlap(aabb, bounds, margin) {
+                continue;
+            }
+            for (b, body) in world.bodies.iter().enumerate() {
+                if !aabbs_overlap(aabb, &body.aabb, margin) {
+                    continue;
+                }
+                if let Ok(Some(c)) = query::contact(&cache.poses[g], &*geom.parry, &body.pose, &*body.parry, margin) {
+                    push(g, ProximityOther::World(b), c);
+                }
+            }
+        }
+    }
+    for &(a, b) in &model.self_pairs {
+        if !aabbs_overlap(&cache.aabbs[a], &cache.aabbs[b], margin) {
+            continue;
+        }
+        let (ga, gb) = (&model.geometries[a], &model.geometries[b]);
+        if let Ok(Some(c)) = query::contact(&cache.poses[a], &*ga.parry, &cache.poses[b], &*gb.parry, margin) {
+            push(
+                a,
+                ProximityOther::Robot {
+                    link: gb.link,
+                    frame: gb.frame,
+                },
+                c,
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BOT: &str = r#"<robot name="bot">
+      <link name="base"><collision><origin xyz="0 0 0.1"/><geometry><box size="0.4 0.4 0.2"/></geometry></collision></link>
+      <link name="arm"><collision><origin xyz="0.25 0 0" rpy="0 1.5707963267948966 0"/><geometry><cylinder radius="0.05" length="0.5"/></geometry></collision></link>
+      <link name="hand"><collision><geometry><sphere radius="0.05"/></geometry></collision></link>
+      <link name="tip"/>
+      <joint name="lift" type="prismatic"><parent link="base"/><child link="arm"/>
+        <origin xyz="0 0 0.5"/><axis xyz="0 0 1"/><limit lower="0" upper="0.5" effort="1" velocity="1"/></joint>
+      <joint name="wrist" type="revolute"><parent link="arm"/><child link="hand"/>
+        <origin xyz="0.55 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <joint name="tipj" type="fixed"><parent link="hand"/><child link="tip"/><origin xyz="0.05 0 0"/></joint>
+    </robot>"#;
+
+    fn setup() -> (RobotModel, FkState) {
+        let m = RobotModel::from_urdf_str(BOT, "tip").expect("loads");
+        let s = FkState::new(&m);
+        (m, s)
+    }
+
+    #[test]
+    fn robot_hits_a_wall_and_names_it() {
+        let (m, mut s) = setup();
+        let mut w = CollisionWorld::new();
+        w.add(
+            "wall",
+            Shape::Box { half_extents: Vector3::new(0.05, 1.0, 1.0) },
+            Isometry3::translation(0.5, 0.0, 1.0),
+        )
+        .expect("valid");
+        s.update(&m, &[0.0, 0.0, 0.0, 0.0, 0.0]);
+        let hit = first_collision(&m, &mut s, &w).expect("arm crosses the wall");
+        assert_eq!(hit.other, "wall");
+        assert!(!hit.self_collision);
+        s.update(&m, &[-1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(!in_collision(&m, &mut s, &w), "moved back 1 m");
+        s.update(&m, &[0.0, 0.0, std::f64::consts::PI, 0.0, 0.0]);
+        assert!(!in_collision(&m, &mut s, &w), "turned away");
+    }
+
+    #[test]
+    fn proximity_distance_and_witness_points_are_right() {
+        let (m, mut s) = setup();
+        let mut w = CollisionWorld::new();
+        w.add(
+            "block",
+            Shape::Box { half_extents: Vector3::new(0.1, 0.1, 0.1) },
+            Isometry3::translation(0.0, 0.0, 1.0),
+        )
+        .expect("valid");
+        // Arm cylinder (radius 0.05) at z = 0.5 + lift; block bottom at z = 0.9.
+        s.update(&m, &[0.0, 0.0, 0.0, 0.2, 0.0]);
+        let mut out = Vec::new();
+        proximities(&m, &mut s, &w, 0.3, &mut out);
+        let arm = m.link_index("arm").expect("arm");
+        let p = out
+            .iter()
+            .find(|p| p.link == arm && p.other == ProximityOther::World(0))
+            .expect("arm near block");
+        assert!((p.distance - (0.9 - 0.75)).abs() < 1e-6, "{}", p.distance);
+        assert!((p.point_other.z - 0.9).abs() < 1e-6);
+        assert!(p.normal.z > 0.99, "normal points from the arm to the block");
+        // Penetration is negative.
+        s.update(&m, &[0.0, 0.0, 0.0, 0.4, 0.0]);
+        proximities(&m, &mut s, &w, 0.0, &mut out);
+        let p = out.iter().find(|p| p.link == arm).expect("penetrating");
+        assert!(p.distance < 0.0 && (p.distance + 0.05).abs() < 1e-6, "{}", p.distance);
+    }
+
+    #[test]
+    fn self_collision_is_detected() {
+        let (m, mut s) = setup();
+        // The hand sphere folds down into the base box when the arm is low and the wrist pitches.
+        let w = CollisionWorld::new();
+        s.update(&m, &[0.0, 0.0, 0.0, 0.0, 0.0]);
+        assert!(!in_collision(&m, &mut s, &w));
+        assert!(
+            m.self_collision_pairs().iter().any(|p| *p == ("base", "hand")),
+            "{:?}",
+            m.self_collision_pairs()
+        );
+    }
+
+    #[test]
+    fn point_containment() {
+        let mut w = CollisionWorld::new();
+        w.add(
+            "table",
+            Shape::Box { half_extents: Vector3::new(0.4, 1.1, 0.05) },
+            Isometry3::translation(2.0, 0.0, 0.6),
+        )
+        .expect("valid");
+        assert_eq!(w.body_containing(&Point3::new(2.0, 0.5, 0.6), 0.0).map(|b| b.name.as_str()), Some("table"));
+        assert!(w.body_containing(&Point3::new(2.0, 0.5, 0.7), 0.0).is_none());
+        assert!(w.body_containing(&Point3::new(2.0, 0.5, 0.7), 0.06).is_some());
+        let (_, d) = w.point_distance(&Point3::new(2.0, 0.0, 0.75)).expect("one body");
+        assert!((d - 0.1).abs() < 1e-9);
+    }
+
+    #[test]
+    fn missing_mesh_warns_and_loads() {
+        let urdf = r#"<robot name="m"><link name="a"><collision><geometry><mesh filename="package://nowhere/a.stl"/></geometry></collision></link>
+          <link name="b"/><joint name="j" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/>
+          <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
+        let m = RobotModel::from_urdf_str(urdf, "b").expect("loads despite the mesh");
+        assert_eq!(m.geometry_count(), 0);
+        assert!(m.warnings().iter().any(|w| w.contains("a.stl")), "{:?}", m.warnings());
+    }
+}

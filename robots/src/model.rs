@@ -1,0 +1,1056 @@
+//! The immutable robot model: URDF + `robot.toml` folded into a compact kinematic tree.
+//!
+//! Loading does the following, once:
+//! - reads the URDF with urdf-rs and refuses a file with zero links (an unexpanded xacro);
+//! - finds the chain from the root link to the end-effector link; its movable joints that are
+//!   not listed in `[fixed]` become the planning joints, after the three virtual base joints;
+//! - holds every other movable joint at a constant: its `[fixed]` value, or 0 clamped into its
+//!   limits. Zero-range revolute joints (`lower == upper`) are fixed at that value. Floating,
+//!   planar and spherical joints are held at identity (the virtual base replaces them);
+//! - mimic joints follow their leader (`value = multiplier * leader + offset`); a mimic joint
+//!   whose leader is a planning joint moves with it (the HSR torso follows `arm_lift_joint`);
+//! - collapses every constant joint into fixed link offsets, so FK only multiplies through the
+//!   joints that actually move;
+//! - builds the collision geometry of each link (see [`crate::collision`]).
+//!
+//! Joint limits are the URDF's hard `<limit>` values. Continuous chain joints get the bound
+//! `[joints] continuous_limits` from robot.toml (default `[-pi, pi]`). The base yaw is not
+//! bounded: it wraps, and [`RobotModel::difference`] takes it on the circle.
+//!
+//! Ignored URDF fields: inertials, visuals, transmissions, gazebo tags, calibration, dynamics,
+//! safety-controller soft limits, velocity and effort limits.
+
+use std::collections::{HashMap, HashSet};
+use std::f64::consts::PI;
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use serde::Deserialize;
+
+use crate::collision::{self, LinkGeometry};
+use crate::error::RobotError;
+use crate::geometry::{Shape, hash_isometry};
+
+/// Number of virtual base joints at the front of `q`.
+pub const BASE_DOF: usize = 3;
+/// Names of the virtual base joints.
+pub const BASE_JOINT_NAMES: [&str; BASE_DOF] = ["base_x", "base_y", "base_yaw"];
+
+/// How a configuration variable behaves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    /// A translation (metres).
+    Linear,
+    /// A bounded rotation (radians).
+    Angular,
+    /// An unbounded rotation that wraps (radians); differences are taken on the circle.
+    Wrapping,
+}
+
+/// Bounds of one configuration variable.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointLimit {
+    /// Lower bound (`-inf` for a wrapping joint).
+    pub lower: f64,
+    /// Upper bound (`+inf` for a wrapping joint).
+    pub upper: f64,
+    /// Linear, angular or wrapping.
+    pub kind: JointKind,
+}
+
+impl JointLimit {
+    /// Whether `v` lies within the bounds (with a small tolerance).
+    pub fn contains(&self, v: f64) -> bool {
+        v >= self.lower - 1e-9 && v <= self.upper + 1e-9
+    }
+    /// `v` clamped into the bounds.
+    pub fn clamp(&self, v: f64) -> f64 {
+        v.clamp(self.lower, self.upper)
+    }
+}
+
+/// Motion of a moving joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Motion {
+    Revolute,
+    Prismatic,
+}
+
+/// A joint whose value depends on `q`; it defines one moving frame.
+#[derive(Debug, Clone)]
+pub(crate) struct MovingJoint {
+    /// URDF joint name.
+    pub(crate) name: String,
+    /// Index of the parent frame (0 = the base frame).
+    pub(crate) parent: usize,
+    /// Pose of the joint frame at value 0 in the parent frame.
+    pub(crate) parent_from_joint: Isometry3<f64>,
+    /// Unit axis in the joint frame.
+    pub(crate) axis: Unit<Vector3<f64>>,
+    pub(crate) motion: Motion,
+    /// Index into `q` of the variable driving this joint.
+    pub(crate) var: usize,
+    /// value = scale * q[var] + offset (mimic joints; 1 and 0 otherwise).
+    pub(crate) scale: f64,
+    pub(crate) offset: f64,
+    /// Moving joints from the base up to and including this one (indices into `joints`).
+    pub(crate) ancestors: Vec<usize>,
+}
+
+/// A URDF link placed on a frame of the folded tree.
+#[derive(Debug, Clone)]
+pub struct LinkInfo {
+    /// URDF link name.
+    pub name: String,
+    /// Frame the link is rigidly attached to (0 = base frame, k = moving joint k - 1).
+    pub frame: usize,
+    /// Pose of the link in its frame.
+    pub frame_from_link: Isometry3<f64>,
+    /// Parent link in the URDF tree.
+    pub parent: Option<usize>,
+}
+
+/// Options that override robot.toml when loading.
+#[derive(Debug, Clone, Default)]
+pub struct LoadOptions {
+    /// End-effector link, overriding robot.toml's `ee_link`.
+    pub ee_link: Option<String>,
+}
+
+/// The immutable model of one robot. Share it as `Arc<RobotModel>`; every query takes caller-owned
+/// scratch ([`crate::FkState`]).
+#[derive(Debug, Clone)]
+pub struct RobotModel {
+    pub(crate) name: String,
+    pub(crate) source: PathBuf,
+    pub(crate) joint_names: Vec<String>,
+    pub(crate) limits: Vec<JointLimit>,
+    pub(crate) joints: Vec<MovingJoint>,
+    pub(crate) links: Vec<LinkInfo>,
+    pub(crate) ee_link: usize,
+    pub(crate) rest: Vec<f64>,
+    pub(crate) geometries: Vec<LinkGeometry>,
+    pub(crate) self_pairs: Vec<(usize, usize)>,
+    pub(crate) fixed_values: Vec<(String, f64)>,
+    pub(crate) warnings: Vec<String>,
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct RobotToml {
+    name: Option<String>,
+    urdf: PathBuf,
+    ee_link: Option<String>,
+    #[serde(default)]
+    base: BaseToml,
+    #[serde(default)]
+    joints: JointsToml,
+    #[serde(default)]
+    fixed: HashMap<String, f64>,
+    #[serde(default)]
+    collision: CollisionToml,
+    #[serde(default)]
+    ik: IkToml,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct BaseToml {
+    #[serde(default = "default_base_range")]
+    x: [f64; 2],
+    #[serde(default = "default_base_range")]
+    y: [f64; 2],
+}
+
+fn default_base_range() -> [f64; 2] {
+    [-10.0, 10.0]
+}
+
+impl Default for BaseToml {
+    fn default() -> Self {
+        BaseToml {
+            x: default_base_range(),
+            y: default_base_range(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointsToml {
+    #[serde(default = "default_continuous")]
+    continuous_limits: [f64; 2],
+}
+
+fn default_continuous() -> [f64; 2] {
+    [-PI, PI]
+}
+
+impl Default for JointsToml {
+    fn default() -> Self {
+        JointsToml {
+            continuous_limits: default_continuous(),
+        }
+    }
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct CollisionToml {
+    #[serde(default)]
+    skip_pairs: Vec<[String; 2]>,
+    #[serde(default)]
+    mesh_search_path: Vec<PathBuf>,
+}
+
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct IkToml {
+    #[serde(default)]
+    rest: HashMap<String, f64>,
+}
+
+/// Value of a joint: constant, or affine in one configuration variable.
+#[derive(Debug, Clone, Copy)]
+enum JointValue {
+    Constant(f64),
+    Var { var: usize, scale: f64, offset: f64 },
+}
+
+fn iso_from_pose(pose: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = *pose.xyz;
+    let [r, p, yw] = *pose.rpy;
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, p, yw),
+    )
+}
+
+fn motion_iso(motion: Motion, axis: &Unit<Vector3<f64>>, value: f64) -> Isometry3<f64> {
+    match motion {
+        Motion::Revolute => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(axis, value),
+        ),
+        Motion::Prismatic => Isometry3::from_parts(
+            Translation3::from(axis.into_inner() * value),
+            UnitQuaternion::identity(),
+        ),
+    }
+}
+
+fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}
+
+impl RobotModel {
+    /// Loads a robot from a robot directory (holding `robot.toml`), a `robot.toml` file, or a bare
+    /// URDF file (then `options.ee_link` names the end effector).
+    ///
+    /// # Errors
+    /// [`RobotError`] naming the file, the element and the problem.
+    pub fn load(path: &Path, options: &LoadOptions) -> Result<RobotModel, RobotError> {
+        let toml_path = if path.is_dir() {
+            Some(path.join("robot.toml"))
+        } else if path.extension().is_some_and(|e| e == "toml") {
+            Some(path.to_path_buf())
+        } else {
+            None
+        };
+        match toml_path {
+            Some(toml_path) => {
+                let text = std::fs::read_to_string(&toml_path).map_err(|source| RobotError::Io {
+                    path: toml_path.clone(),
+                    source,
+                })?;
+                let config: RobotToml =
+                    toml::from_str(&text).map_err(|e| RobotError::Config {
+                        path: toml_path.clone(),
+                        message: describe_toml_error(&text, &e),
+                    })?;
+                let dir = toml_path.parent().unwrap_or(Path::new("."));
+                let urdf_path = dir.join(&config.urdf);
+                Self::build(&urdf_path, Some(&toml_path), config, options)
+            }
+            None => {
+                let config = RobotToml {
+                    urdf: path.to_path_buf(),
+                    ..RobotToml::default()
+                };
+                Self::build(path, None, config, options)
+            }
+        }
+    }
+
+    /// Builds a model from URDF text (for tests and embedded descriptions); `ee_link` is required.
+    pub fn from_urdf_str(urdf: &str, ee_link: &str) -> Result<RobotModel, RobotError> {
+        let path = PathBuf::from("<string>");
+        let robot = urdf_rs::read_from_string(urdf).map_err(|e| RobotError::Urdf {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        let config = RobotToml {
+            urdf: path.clone(),
+            ee_link: Some(ee_link.to_string()),
+            ..RobotToml::default()
+        };
+        Self::from_parsed(&path, None, robot, config, &LoadOptions::default())
+    }
+
+    fn build(
+        urdf_path: &Path,
+        toml_path: Option<&Path>,
+        config: RobotToml,
+        options: &LoadOptions,
+    ) -> Result<RobotModel, RobotError> {
+        let text = std::fs::read_to_string(urdf_path).map_err(|source| RobotError::Io {
+            path: urdf_path.to_path_buf(),
+            source,
+        })?;
+        let robot = urdf_rs::read_from_string(&text).map_err(|e| RobotError::Urdf {
+            path: urdf_path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Self::from_parsed(urdf_path, toml_path, robot, config, options)
+    }
+
+    fn from_parsed(
+        urdf_path: &Path,
+        toml_path: Option<&Path>,
+        robot: urdf_rs::Robot,
+        config: RobotToml,
+        options: &LoadOptions,
+    ) -> Result<RobotModel, RobotError> {
+        let cfg_path = toml_path.unwrap_or(urdf_path).to_path_buf();
+        let upath = urdf_path.to_path_buf();
+        let invalid = |path: &PathBuf, element: String, message: String| RobotError::Invalid {
+            path: path.clone(),
+            element,
+            message,
+        };
+        if robot.links.is_empty() {
+            return Err(RobotError::EmptyUrdf { path: upath });
+        }
+        // Links and joints by name.
+        let mut link_index: HashMap<&str, usize> = HashMap::new();
+        for (i, l) in robot.links.iter().enumerate() {
+            if link_index.insert(l.name.as_str(), i).is_some() {
+                return Err(invalid(&upath, format!("link '{}'", l.name), "declared twice".into()));
+            }
+        }
+        let mut joint_index: HashMap<&str, usize> = HashMap::new();
+        let mut parent_joint: Vec<Option<usize>> = vec![None; robot.links.len()];
+        for (j, joint) in robot.joints.iter().enumerate() {
+            let element = format!("joint '{}'", joint.name);
+            if joint_index.insert(joint.name.as_str(), j).is_some() {
+                return Err(invalid(&upath, element, "declared twice".into()));
+            }
+            let Some(&child) = link_index.get(joint.child.link.as_str()) else {
+                return Err(invalid(
+                    &upath,
+                    element,
+                    format!("child link '{}' is not declared", joint.child.link),
+                ));
+            };
+            if !link_index.contains_key(joint.parent.link.as_str()) {
+                return Err(invalid(
+                    &upath,
+                    element,
+                    format!("parent link '{}' is not declared", joint.parent.link),
+                ));
+            }
+            if let Some(other) = parent_joint[child] {
+                return Err(invalid(
+                    &upath,
+                    element,
+                    format!(
+                        "link '{}' already has parent joint '{}'",
+                        joint.child.link, robot.joints[other].name
+                    ),
+                ));
+            }
+            parent_joint[child] = Some(j);
+            if !all_finite(&*joint.origin.xyz) || !all_finite(&*joint.origin.rpy) {
+                return Err(invalid(&upath, element, "origin has a non-finite number".into()));
+            }
+            let movable = matches!(
+                joint.joint_type,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic
+            );
+            if movable && (joint.limit.lower.is_nan() || joint.limit.upper.is_nan()) {
+                return Err(invalid(&upath, element, "limit is NaN".into()));
+            }
+            if movable && joint.limit.lower > joint.limit.upper {
+                return Err(invalid(
+                    &upath,
+                    element,
+                    format!(
+                        "inverted limits: lower {} > upper {}",
+                        joint.limit.lower, joint.limit.upper
+                    ),
+                ));
+            }
+            if matches!(
+                joint.joint_type,
+                urdf_rs::JointType::Revolute
+                    | urdf_rs::JointType::Prismatic
+                    | urdf_rs::JointType::Continuous
+            ) {
+                let a = Vector3::from(*joint.axis.xyz);
+                if !all_finite(a.as_slice()) || a.norm() < 1e-9 {
+                    return Err(invalid(&upath, element, format!("axis {a:?} is zero or not finite")));
+                }
+            }
+        }
+        let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+        let root = match roots.as_slice() {
+            [r] => *r,
+            [] => return Err(invalid(&upath, "robot".into(), "the joints form a cycle".into())),
+            many => {
+                let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
+                return Err(invalid(
+                    &upath,
+                    "robot".into(),
+                    format!("more than one root link: {}", names.join(", ")),
+                ));
+            }
+        };
+
+        // End effector and the chain to it.
+        let ee_name = options
+            .ee_link
+            .clone()
+            .or(config.ee_link.clone())
+            .ok_or_else(|| {
+                invalid(
+                    &cfg_path,
+                    "ee_link".into(),
+                    format!(
+                        "no end-effector link given (pass --ee LINK or set ee_link in robot.toml); candidates: {}",
+                        ee_candidates(&robot).join(", ")
+                    ),
+                )
+            })?;
+        let ee = *link_index.get(ee_name.as_str()).ok_or_else(|| {
+            invalid(
+                &cfg_path,
+                "ee_link".into(),
+                format!("link '{ee_name}' is not in the URDF; candidates: {}", ee_candidates(&robot).join(", ")),
+            )
+        })?;
+        let mut chain_joints: Vec<usize> = Vec::new();
+        {
+            let mut l = ee;
+            let mut guard = 0;
+            while let Some(j) = parent_joint[l] {
+                chain_joints.push(j);
+                l = link_index[robot.joints[j].parent.link.as_str()];
+                guard += 1;
+                if guard > robot.joints.len() {
+                    return Err(invalid(&upath, "robot".into(), "the joints form a cycle".into()));
+                }
+            }
+            chain_joints.reverse();
+        }
+
+        for name in config.fixed.keys() {
+            if !joint_index.contains_key(name.as_str()) {
+                return Err(invalid(&cfg_path, format!("fixed.{name}"), "no such joint in the URDF".into()));
+            }
+        }
+        for (name, v) in &config.fixed {
+            if !v.is_finite() {
+                return Err(invalid(&cfg_path, format!("fixed.{name}"), format!("value {v} is not finite")));
+            }
+        }
+        let [cl, cu] = config.joints.continuous_limits;
+        if !(cl.is_finite() && cu.is_finite() && cl < cu) {
+            return Err(invalid(
+                &cfg_path,
+                "joints.continuous_limits".into(),
+                format!("must be finite with lower < upper, got [{cl}, {cu}]"),
+            ));
+        }
+        for (axis, [lo, hi]) in [("base.x", config.base.x), ("base.y", config.base.y)] {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(invalid(
+                    &cfg_path,
+                    axis.into(),
+                    format!("must be finite with lower < upper, got [{lo}, {hi}]"),
+                ));
+            }
+        }
+
+        // Planning variables.
+        let mut joint_names: Vec<String> = BASE_JOINT_NAMES.iter().map(|s| s.to_string()).collect();
+        let mut limits = vec![
+            JointLimit { lower: config.base.x[0], upper: config.base.x[1], kind: JointKind::Linear },
+            JointLimit { lower: config.base.y[0], upper: config.base.y[1], kind: JointKind::Linear },
+            JointLimit { lower: f64::NEG_INFINITY, upper: f64::INFINITY, kind: JointKind::Wrapping },
+        ];
+        let mut values: Vec<Option<JointValue>> = vec![None; robot.joints.len()];
+        let mut warnings = Vec::new();
+        let is_zero_range = |j: &urdf_rs::Joint| {
+            j.joint_type == urdf_rs::JointType::Revolute && j.limit.lower == j.limit.upper
+        };
+        for &j in &chain_joints {
+            let joint = &robot.joints[j];
+            let movable = matches!(
+                joint.joint_type,
+                urdf_rs::JointType::Revolute
+                    | urdf_rs::JointType::Continuous
+                    | urdf_rs::JointType::Prismatic
+            );
+            if !movable || joint.mimic.is_some() || is_zero_range(joint) {
+                continue;
+            }
+            if config.fixed.contains_key(&joint.name) {
+                continue;
+            }
+            let limit = match joint.joint_type {
+                urdf_rs::JointType::Continuous => JointLimit { lower: cl, upper: cu, kind: JointKind::Angular },
+                urdf_rs::JointType::Prismatic => JointLimit {
+                    lower: joint.limit.lower,
+                    upper: joint.limit.upper,
+                    kind: JointKind::Linear,
+                },
+                _ => JointLimit {
+                    lower: joint.limit.lower,
+                    upper: joint.limit.upper,
+                    kind: JointKind::Angular,
+                },
+            };
+            values[j] = Some(JointValue::Var { var: joint_names.len(), scale: 1.0, offset: 0.0 });
+            joint_names.push(joint.name.clone());
+            limits.push(limit);
+        }
+        // Constants and mimics (resolved recursively; mimic chains are short).
+        fn resolve(
+            j: usize,
+            robot: &urdf_rs::Robot,
+            joint_index: &HashMap<&str, usize>,
+            config: &RobotToml,
+            values: &mut Vec<Option<JointValue>>,
+            depth: usize,
+        ) -> Result<JointValue, String> {
+            if let Some(v) = values[j] {
+                return Ok(v);
+            }
+            let joint = &robot.joints[j];
+            if depth > robot.joints.len() {
+                return Err("mimic joints form a cycle".into());
+            }
+            let v = if let Some(m) = &joint.mimic {
+                let Some(&leader) = joint_index.get(m.joint.as_str()) else {
+                    return Err(format!("mimics '{}', which is not a joint of the URDF", m.joint));
+                };
+                let mult = m.multiplier.unwrap_or(1.0);
+                let off = m.offset.unwrap_or(0.0);
+                if !mult.is_finite() || !off.is_finite() {
+                    return Err("mimic multiplier or offset is not finite".into());
+                }
+                match resolve(leader, robot, joint_index, config, values, depth + 1)? {
+                    JointValue::Constant(c) => JointValue::Constant(mult * c + off),
+                    JointValue::Var { var, scale, offset } => JointValue::Var {
+                        var,
+                        scale: mult * scale,
+                        offset: mult * offset + off,
+                    },
+                }
+            } else {
+                match joint.joint_type {
+                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Prismatic => {
+                        let c = config.fixed.get(&joint.name).copied().unwrap_or(0.0);
+                        JointValue::Constant(c.clamp(joint.limit.lower, joint.limit.upper))
+                    }
+                    urdf_rs::JointType::Continuous => {
+                        JointValue::Constant(config.fixed.get(&joint.name).copied().unwrap_or(0.0))
+                    }
+                    _ => JointValue::Constant(0.0),
+                }
+            };
+            values[j] = Some(v);
+            Ok(v)
+        }
+        for j in 0..robot.joints.len() {
+            resolve(j, &robot, &joint_index, &config, &mut values, 0).map_err(|m| {
+                invalid(&upath, format!("joint '{}'", robot.joints[j].name), m)
+            })?;
+            if matches!(
+                robot.joints[j].joint_type,
+                urdf_rs::JointType::Floating | urdf_rs::JointType::Planar | urdf_rs::JointType::Spherical
+            ) {
+                warnings.push(format!(
+                    "joint '{}' ({:?}) is held at identity: the virtual base replaces floating and planar joints",
+                    robot.joints[j].name, robot.joints[j].joint_type
+                ));
+            }
+        }
+
+        // Fold the tree: breadth-first from the root so parents come first.
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
+        for (j, joint) in robot.joints.iter().enumerate() {
+            children[link_index[joint.parent.link.as_str()]].push(j);
+        }
+        let mut links: Vec<Option<LinkInfo>> = vec![None; robot.links.len()];
+        links[root] = Some(LinkInfo {
+            name: robot.links[root].name.clone(),
+            frame: 0,
+            frame_from_link: Isometry3::identity(),
+            parent: None,
+        });
+        let mut joints: Vec<MovingJoint> = Vec::new();
+        let mut queue = std::collections::VecDeque::from([root]);
+        while let Some(l) = queue.pop_front() {
+            let Some(parent_info) = links[l].clone() else { continue };
+            for &j in &children[l] {
+                let joint = &robot.joints[j];
+                let child = link_index[joint.child.link.as_str()];
+                let origin = parent_info.frame_from_link * iso_from_pose(&joint.origin);
+                let motion = match joint.joint_type {
+                    urdf_rs::JointType::Prismatic => Some(Motion::Prismatic),
+                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Some(Motion::Revolute),
+                    _ => None,
+                };
+                let axis = Unit::new_normalize(Vector3::from(*joint.axis.xyz));
+                let info = match (motion, values[j]) {
+                    (Some(motion), Some(JointValue::Var { var, scale, offset })) => {
+                        let mut ancestors = if parent_info.frame == 0 {
+                            Vec::new()
+                        } else {
+                            joints[parent_info.frame - 1].ancestors.clone()
+                        };
+                        ancestors.push(joints.len());
+                        joints.push(MovingJoint {
+                            name: joint.name.clone(),
+                            parent: parent_info.frame,
+                            parent_from_joint: origin,
+                            axis,
+                            motion,
+                            var,
+                            scale,
+                            offset,
+                            ancestors,
+                        });
+                        LinkInfo {
+                            name: joint.child.link.clone(),
+                            frame: joints.len(),
+                            frame_from_link: Isometry3::identity(),
+                            parent: Some(l),
+                        }
+                    }
+                    (Some(motion), Some(JointValue::Constant(c))) => LinkInfo {
+                        name: joint.child.link.clone(),
+                        frame: parent_info.frame,
+                        frame_from_link: origin * motion_iso(motion, &axis, c),
+                        parent: Some(l),
+                    },
+                    _ => LinkInfo {
+                        name: joint.child.link.clone(),
+                        frame: parent_info.frame,
+                        frame_from_link: origin,
+                        parent: Some(l),
+                    },
+                };
+                links[child] = Some(info);
+                queue.push_back(child);
+            }
+        }
+        let links: Vec<LinkInfo> = links
+            .into_iter()
+            .enumerate()
+            .map(|(i, l)| {
+                l.ok_or_else(|| {
+                    invalid(&upath, format!("link '{}'", robot.links[i].name), "not reachable from the root".into())
+                })
+            })
+            .collect::<Result<_, _>>()?;
+
+        // Rest posture.
+        let mut rest: Vec<f64> = limits
+            .iter()
+            .map(|l| if l.kind == JointKind::Wrapping { 0.0 } else { l.clamp(0.0) })
+            .collect();
+        rest[0] = 0.0;
+        rest[1] = 0.0;
+        for (name, v) in &config.ik.rest {
+            let Some(i) = joint_names.iter().position(|n| n == name) else {
+                return Err(invalid(
+                    &cfg_path,
+                    format!("ik.rest.{name}"),
+                    format!("not a planning joint; planning joints: {}", joint_names[BASE_DOF..].join(", ")),
+                ));
+            };
+            if !limits[i].contains(*v) {
+                return Err(invalid(
+                    &cfg_path,
+                    format!("ik.rest.{name}"),
+                    format!("{v} is outside the joint limits [{}, {}]", limits[i].lower, limits[i].upper),
+                ));
+            }
+            rest[i] = *v;
+        }
+
+        let mut fixed_values: Vec<(String, f64)> = config.fixed.iter().map(|(k, v)| (k.clone(), *v)).collect();
+        fixed_values.sort_by(|a, b| a.0.cmp(&b.0));
+
+        let search: Vec<PathBuf> = {
+            let base = toml_path.and_then(Path::parent).map(Path::to_path_buf).unwrap_or_default();
+            config.mesh_search().iter().map(|p| base.join(p)).collect()
+        };
+        let urdf_dir = urdf_path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let mut geometries = Vec::new();
+        for (li, link) in robot.links.iter().enumerate() {
+            for (ci, coll) in link.collision.iter().enumerate() {
+                let element = format!("link '{}' collision {}", link.name, ci);
+                if !all_finite(&*coll.origin.xyz) || !all_finite(&*coll.origin.rpy) {
+                    return Err(invalid(&upath, element, "origin has a non-finite number".into()));
+                }
+                let shape = match &coll.geometry {
+                    urdf_rs::Geometry::Box { size } => Shape::Box { half_extents: Vector3::from(**size) * 0.5 },
+                    urdf_rs::Geometry::Cylinder { radius, length } => {
+                        Shape::Cylinder { radius: *radius, half_length: length * 0.5 }
+                    }
+                    urdf_rs::Geometry::Capsule { radius, length } => {
+                        Shape::Capsule { radius: *radius, half_length: length * 0.5 }
+                    }
+                    urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
+                    urdf_rs::Geometry::Mesh { filename, scale } => {
+                        let scale = scale.map(|s| Vector3::from(*s)).unwrap_or(Vector3::repeat(1.0));
+                        match collision::load_mesh_hull(filename, &urdf_dir, &search, &scale) {
+                            Ok(points) => Shape::Convex { points },
+                            Err(why) => {
+                                warnings.push(format!(
+                                    "{element}: mesh '{filename}' {why}; the element has no collision geometry"
+                                ));
+                                continue;
+                            }
+                        }
+                    }
+                };
+                shape.validate().map_err(|m| invalid(&upath, element.clone(), m))?;
+                let info = &links[li];
+                geometries.push(LinkGeometry::new(
+                    li,
+                    info.frame,
+                    info.frame_from_link * iso_from_pose(&coll.origin),
+                    shape,
+                ));
+            }
+        }
+        let mut skip: HashSet<(usize, usize)> = HashSet::new();
+        for [a, b] in &config.collision.skip_pairs {
+            let ia = *link_index.get(a.as_str()).ok_or_else(|| {
+                invalid(&cfg_path, "collision.skip_pairs".into(), format!("no link '{a}' in the URDF"))
+            })?;
+            let ib = *link_index.get(b.as_str()).ok_or_else(|| {
+                invalid(&cfg_path, "collision.skip_pairs".into(), format!("no link '{b}' in the URDF"))
+            })?;
+            skip.insert((ia.min(ib), ia.max(ib)));
+        }
+        let mut self_pairs = Vec::new();
+        for (ga, a) in geometries.iter().enumerate() {
+            for (gb, b) in geometries.iter().enumerate().skip(ga + 1) {
+                let (la, lb) = (a.link, b.link);
+                if la == lb || a.frame == b.frame {
+                    continue; // rigidly attached: can never move relative to each other
+                }
+                if links[la].parent == Some(lb) || links[lb].parent == Some(la) {
+                    continue; // adjacent links touch at their joint by construction
+                }
+                if skip.contains(&(la.min(lb), la.max(lb))) {
+                    continue;
+                }
+                self_pairs.push((ga, gb));
+            }
+        }
+        let name = config.name.clone().unwrap_or_else(|| robot.name.clone());
+        let mut model = RobotModel {
+            name,
+            source: cfg_path,
+            joint_names,
+            limits,
+            joints,
+            links,
+            ee_link: ee,
+            rest,
+            geometries,
+            self_pairs,
+            fixed_values,
+            warnings,
+        };
+        model.drop_pairs_colliding_at_rest();
+        for w in &model.warnings {
+            tracing::warn!("{}: {w}", upath.display());
+        }
+        Ok(model)
+    }
+
+    /// Removes self-collision pairs that already touch at the rest posture: with primitive
+    /// approximations such pairs overlap by construction (the SRDF "default" rule), and checking
+    /// them would make every configuration invalid.
+    fn drop_pairs_colliding_at_rest(&mut self) {
+        let mut state = crate::FkState::new(self);
+        let rest = self.rest.clone();
+        state.update(self, &rest);
+        let colliding: Vec<(usize, usize)> = self
+            .self_pairs
+            .iter()
+            .copied()
+            .filter(|&(a, b)| collision::geometries_intersect(self, &state, a, b))
+            .collect();
+        for &(a, b) in &colliding {
+            let (la, lb) = (&self.links[self.geometries[a].link].name, &self.links[self.geometries[b].link].name);
+            tracing::debug!("self-collision pair {la} / {lb} overlaps at the rest posture: not checked");
+        }
+        self.self_pairs.retain(|p| !colliding.contains(p));
+    }
+
+    /// Robot name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// The file the model was loaded from (robot.toml or URDF).
+    pub fn source(&self) -> &Path {
+        &self.source
+    }
+    /// Number of configuration variables (3 base + chain joints).
+    pub fn dof(&self) -> usize {
+        self.joint_names.len()
+    }
+    /// Names of the configuration variables, base first.
+    pub fn joint_names(&self) -> &[String] {
+        &self.joint_names
+    }
+    /// Bounds of the configuration variables.
+    pub fn limits(&self) -> &[JointLimit] {
+        &self.limits
+    }
+    /// The rest posture (base at the origin).
+    pub fn rest(&self) -> &[f64] {
+        &self.rest
+    }
+    /// Name of the end-effector link.
+    pub fn ee_link_name(&self) -> &str {
+        &self.links[self.ee_link].name
+    }
+    /// All URDF links, in file order.
+    pub fn links(&self) -> &[LinkInfo] {
+        &self.links
+    }
+    /// Index of a link by name.
+    pub fn link_index(&self, name: &str) -> Option<usize> {
+        self.links.iter().position(|l| l.name == name)
+    }
+    /// Joints held fixed by robot.toml, with their values.
+    pub fn fixed_values(&self) -> &[(String, f64)] {
+        &self.fixed_values
+    }
+    /// Warnings raised while loading (unresolved meshes, replaced floating joints).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+    /// Number of collision geometries.
+    pub fn geometry_count(&self) -> usize {
+        self.geometries.len()
+    }
+    /// Self-collision pairs that are checked, as link-name pairs.
+    pub fn self_collision_pairs(&self) -> Vec<(&str, &str)> {
+        self.self_pairs
+            .iter()
+            .map(|&(a, b)| {
+                (
+                    self.links[self.geometries[a].link].name.as_str(),
+                    self.links[self.geometries[b].link].name.as_str(),
+                )
+            })
+            .collect()
+    }
+
+    /// Checks a configuration's length and finiteness; `Err` says which entry is wrong.
+    pub fn check_configuration(&self, q: &[f64]) -> Result<(), String> {
+        if q.len() != self.dof() {
+            return Err(format!("configuration has {} values, the robot has {} joints", q.len(), self.dof()));
+        }
+        if let Some(i) = q.iter().position(|v| !v.is_finite()) {
+            return Err(format!("{} = {} is not finite", self.joint_names[i], q[i]));
+        }
+        Ok(())
+    }
+
+    /// Joints (by name) whose value lies outside its limits, with the value.
+    pub fn limit_violations(&self, q: &[f64]) -> Vec<(String, f64, JointLimit)> {
+        q.iter()
+            .zip(&self.limits)
+            .zip(&self.joint_names)
+            .filter(|((v, l), _)| !l.contains(**v))
+            .map(|((v, l), n)| (n.clone(), *v, *l))
+            .collect()
+    }
+
+    /// `b - a`, with wrapping joints taken on the circle (result in `(-pi, pi]`).
+    pub fn difference(&self, a: &[f64], b: &[f64], out: &mut [f64]) {
+        for i in 0..out.len() {
+            let d = b[i] - a[i];
+            out[i] = if self.limits[i].kind == JointKind::Wrapping { wrap_angle(d) } else { d };
+        }
+    }
+
+    /// Euclidean distance between configurations, wrapping joints on the circle.
+    pub fn distance(&self, a: &[f64], b: &[f64]) -> f64 {
+        let mut s = 0.0;
+        for i in 0..a.len() {
+            let d = b[i] - a[i];
+            let d = if self.limits[i].kind == JointKind::Wrapping { wrap_angle(d) } else { d };
+            s += d * d;
+        }
+        s.sqrt()
+    }
+
+    /// Hashes everything that defines the robot's geometry and joint layout (for signatures).
+    pub fn hash_into(&self, hasher: &mut blake3::Hasher) {
+        hasher.update(b"robot-model-v1");
+        hasher.update(self.name.as_bytes());
+        for (n, l) in self.joint_names.iter().zip(&self.limits) {
+            hasher.update(n.as_bytes());
+            hasher.update(&l.lower.to_le_bytes());
+            hasher.update(&l.upper.to_le_bytes());
+        }
+        for j in &self.joints {
+            hasher.update(j.name.as_bytes());
+            hasher.update(&(j.parent as u64).to_le_bytes());
+            hash_isometry(hasher, &j.parent_from_joint);
+            for v in j.axis.iter().chain([&j.scale, &j.offset]) {
+                hasher.update(&v.to_le_bytes());
+            }
+            hasher.update(&[j.motion as u8, j.var as u8]);
+        }
+        hasher.update(self.links[self.ee_link].name.as_bytes());
+        hash_isometry(hasher, &self.links[self.ee_link].frame_from_link);
+        for g in &self.geometries {
+            hasher.update(&(g.frame as u64).to_le_bytes());
+            hash_isometry(hasher, &g.frame_from_shape);
+            g.shape.hash_into(hasher);
+        }
+        for (a, b) in &self.self_pairs {
+            hasher.update(&(*a as u64).to_le_bytes());
+            hasher.update(&(*b as u64).to_le_bytes());
+        }
+    }
+
+    /// A point in the end-effector frame, for convenience.
+    pub fn ee_point(&self) -> Point3<f64> {
+        Point3::origin()
+    }
+}
+
+impl RobotToml {
+    fn mesh_search(&self) -> &[PathBuf] {
+        &self.collision.mesh_search_path
+    }
+}
+
+/// Wraps an angle into `(-pi, pi]`.
+pub fn wrap_angle(a: f64) -> f64 {
+    let mut r = a.rem_euclid(2.0 * PI);
+    if r > PI {
+        r -= 2.0 * PI;
+    }
+    r
+}
+
+fn ee_candidates(robot: &urdf_rs::Robot) -> Vec<String> {
+    let keys = ["tool", "tcp", "ee", "palm", "hand", "gripper"];
+    let mut c: Vec<String> = robot
+        .links
+        .iter()
+        .filter(|l| keys.iter().any(|k| l.name.contains(k)))
+        .map(|l| l.name.clone())
+        .take(12)
+        .collect();
+    if c.is_empty() {
+        c = robot.links.iter().rev().take(6).map(|l| l.name.clone()).collect();
+    }
+    c
+}
+
+fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
+    match e.span() {
+        Some(span) => {
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.rsplit('\n').next().map_or(0, |s| s.chars().count()) + 1;
+            format!("line {line}, column {col}: {}", e.message())
+        }
+        None => e.message().to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TWO_LINK: &str = r#"<robot name="two">
+      <link name="root"/>
+      <link name="a"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+      <link name="b"/>
+      <link name="tool"/>
+      <joint name="j1" type="revolute"><parent link="root"/><child link="a"/>
+        <origin xyz="0 0 1"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="continuous"><parent link="a"/><child link="b"/>
+        <origin xyz="1 0 0"/><axis xyz="0 1 0"/></joint>
+      <joint name="jt" type="fixed"><parent link="b"/><child link="tool"/><origin xyz="0.5 0 0"/></joint>
+    </robot>"#;
+
+    #[test]
+    fn base_joints_come_first() {
+        let m = RobotModel::from_urdf_str(TWO_LINK, "tool").expect("loads");
+        assert_eq!(m.joint_names(), &["base_x", "base_y", "base_yaw", "j1", "j2"]);
+        assert_eq!(m.limits()[4].lower, -PI);
+        assert_eq!(m.limits()[2].kind, JointKind::Wrapping);
+    }
+
+    #[test]
+    fn empty_urdf_is_refused() {
+        let err = RobotModel::from_urdf_str(r#"<robot name="x"></robot>"#, "tool").expect_err("empty");
+        assert!(matches!(err, RobotError::EmptyUrdf { .. }), "{err}");
+        assert!(err.to_string().contains("xacro"));
+    }
+
+    #[test]
+    fn unknown_ee_names_candidates() {
+        let err = RobotModel::from_urdf_str(TWO_LINK, "hand").expect_err("unknown");
+        let msg = err.to_string();
+        assert!(msg.contains("'hand'") && msg.contains("tool"), "{msg}");
+    }
+
+    #[test]
+    fn inverted_limits_are_refused() {
+        let bad = TWO_LINK.replace(r#"lower="-1" upper="1""#, r#"lower="1" upper="-1""#);
+        let err = RobotModel::from_urdf_str(&bad, "tool").expect_err("inverted");
+        let msg = err.to_string();
+        assert!(msg.contains("j1") && msg.contains("inverted"), "{msg}");
+    }
+
+    #[test]
+    fn malformed_xml_is_an_error() {
+        let err = RobotModel::from_urdf_str("<robot name='x'><link name='a'>", "a").expect_err("bad");
+        assert!(matches!(err, RobotError::Urdf { .. }), "{err}");
+    }
+
+    #[test]
+    fn zero_range_revolute_is_fixed() {
+        let z = TWO_LINK.replace(r#"lower="-1" upper="1""#, r#"lower="0.3" upper="0.3""#);
+        let m = RobotModel::from_urdf_str(&z, "tool").expect("loads");
+        assert_eq!(m.dof(), 4);
+    }
+
+    #[test]
+    fn wrap_angle_is_in_range() {
+        for a in [-10.0, -PI, 0.0, PI, 3.5, 100.0] {
+            let w = wrap_angle(a);
+            assert!(w > -PI - 1e-12 && w <= PI + 1e-12);
+            assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+        }
+    }
+}
