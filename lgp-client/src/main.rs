@@ -14,7 +14,11 @@ use robots::{CollisionWorld, IkOptions, IkSolver, LoadOptions, RobotModel, Scene
 use serde_json::json;
 
 #[derive(Debug, Parser)]
-#[command(name = "lgp", version, about = "R-LGP: reachability-guided task and motion planning")]
+#[command(
+    name = "lgp",
+    version,
+    about = "R-LGP: reachability-guided task and motion planning"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -71,7 +75,9 @@ struct IkArgs {
 fn parse_point(s: &str) -> Result<Point3<f64>, String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != 3 {
-        return Err(format!("expected X,Y,Z (three comma-separated numbers), got '{s}'"));
+        return Err(format!(
+            "expected X,Y,Z (three comma-separated numbers), got '{s}'"
+        ));
     }
     let mut v = [0.0; 3];
     for (i, p) in parts.iter().enumerate() {
@@ -85,7 +91,12 @@ fn parse_point(s: &str) -> Result<Point3<f64>, String> {
 }
 
 fn load_robot(args: &RobotArgs) -> anyhow::Result<RobotModel> {
-    let model = RobotModel::load(&args.robot, &LoadOptions { ee_link: args.ee.clone() })?;
+    let model = RobotModel::load(
+        &args.robot,
+        &LoadOptions {
+            ee_link: args.ee.clone(),
+        },
+    )?;
     Ok(model)
 }
 
@@ -121,7 +132,10 @@ fn inspect(args: &InspectArgs) -> anyhow::Result<()> {
                 println!("  {n:<28} wraps");
             }
         }
-        println!("end effector at q = 0: ({:.4}, {:.4}, {:.4})", ee.x, ee.y, ee.z);
+        println!(
+            "end effector at q = 0: ({:.4}, {:.4}, {:.4})",
+            ee.x, ee.y, ee.z
+        );
         println!(
             "collision: {} geometries, {} self-collision pairs checked",
             m.geometry_count(),
@@ -170,13 +184,25 @@ fn ik(args: &IkArgs) -> anyhow::Result<()> {
             Ok(s) => {
                 println!(
                     "reached ({:.4}, {:.4}, {:.4}) for target ({:.4}, {:.4}, {:.4}): error {:.2} mm, cost {:.5}, {} attempt(s), {:.0} us",
-                    s.reached.x, s.reached.y, s.reached.z, t.x, t.y, t.z, s.error * 1e3, s.cost, s.attempts, elapsed_us
+                    s.reached.x,
+                    s.reached.y,
+                    s.reached.z,
+                    t.x,
+                    t.y,
+                    t.z,
+                    s.error * 1e3,
+                    s.cost,
+                    s.attempts,
+                    elapsed_us
                 );
                 for (n, v) in m.joint_names().iter().zip(&s.q) {
                     println!("  {n:<28} {v:>9.5}");
                 }
             }
-            Err(e) => println!("no IK solution for ({:.4}, {:.4}, {:.4}): {e}", t.x, t.y, t.z),
+            Err(e) => println!(
+                "no IK solution for ({:.4}, {:.4}, {:.4}): {e}",
+                t.x, t.y, t.z
+            ),
         }
     }
     Ok(())
@@ -186,7 +212,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "error".into()),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "error".into()),
         )
         .with_writer(std::io::stderr)
         .init();

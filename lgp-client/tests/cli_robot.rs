@@ -16,7 +16,11 @@ fn lgp(args: &[&str]) -> Output {
 }
 
 fn json(out: &Output) -> serde_json::Value {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("stdout is JSON")
 }
 
@@ -31,7 +35,12 @@ fn inspect_pr2_json() {
     assert_eq!(joints[3]["name"], "torso_lift_joint");
     assert_eq!(joints[3]["upper"], 0.33);
     let ee: Vec<f64> = serde_json::from_value(v["ee_at_zero"].clone()).expect("xyz");
-    assert!((ee[0] - 0.951).abs() < 1e-6 && (ee[1] + 0.188).abs() < 1e-6 && (ee[2] - 0.790675).abs() < 1e-6, "{ee:?}");
+    assert!(
+        (ee[0] - 0.951).abs() < 1e-6
+            && (ee[1] + 0.188).abs() < 1e-6
+            && (ee[2] - 0.790675).abs() < 1e-6,
+        "{ee:?}"
+    );
 }
 
 #[test]
@@ -39,12 +48,24 @@ fn inspect_text_mentions_the_end_effector() {
     let out = lgp(&["robot", "inspect", "robots/hsr"]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(text.contains("hand_palm_link") && text.contains("dof 8"), "{text}");
+    assert!(
+        text.contains("hand_palm_link") && text.contains("dof 8"),
+        "{text}"
+    );
 }
 
 #[test]
 fn ik_reaches_a_target_and_reports_q() {
-    let v = json(&lgp(&["robot", "ik", "robots/pr2", "--target", "1.0,0.5,0.8", "--seed", "3", "--json"]));
+    let v = json(&lgp(&[
+        "robot",
+        "ik",
+        "robots/pr2",
+        "--target",
+        "1.0,0.5,0.8",
+        "--seed",
+        "3",
+        "--json",
+    ]));
     assert_eq!(v["success"], true, "{v}");
     let q = v["q"].as_array().expect("q");
     assert_eq!(q.len(), 11);
@@ -76,7 +97,10 @@ fn ik_against_a_scene_rejects_a_target_inside_a_table() {
         "--json",
     ]));
     assert_eq!(v["success"], false);
-    assert!(v["reason"].as_str().expect("reason").contains("table_1"), "{v}");
+    assert!(
+        v["reason"].as_str().expect("reason").contains("table_1"),
+        "{v}"
+    );
 }
 
 #[test]
@@ -86,13 +110,24 @@ fn bad_input_exits_non_zero_with_a_readable_line() {
         &["robot", "ik", "robots/pr2", "--target", "1,nan,0"],
         &["robot", "ik", "robots/pr2", "--target", "1,2"],
         &["robot", "inspect", "robots/pr2", "--ee", "no_such_link"],
-        &["robot", "ik", "robots/pr2", "--target", "1,0,1", "--scene", "lgp-client/tests/data/bad_scene.toml"],
+        &[
+            "robot",
+            "ik",
+            "robots/pr2",
+            "--target",
+            "1,0,1",
+            "--scene",
+            "lgp-client/tests/data/bad_scene.toml",
+        ],
     ];
     for args in cases {
         let out = lgp(args);
         assert!(!out.status.success(), "{args:?} should fail");
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.lines().any(|l| l.starts_with("error")), "{args:?}: {err}");
+        assert!(
+            err.lines().any(|l| l.starts_with("error")),
+            "{args:?}: {err}"
+        );
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
@@ -104,7 +139,13 @@ fn xacro_like_empty_urdf_is_refused() {
     let f = dir.join("robot.urdf.xacro");
     std::fs::write(&f, r#"<robot name="r" xmlns:xacro="http://ros.org/wiki/xacro"><xacro:include filename="x.xacro"/></robot>"#)
         .expect("write");
-    let out = lgp(&["robot", "inspect", f.to_str().expect("utf8"), "--ee", "tool"]);
+    let out = lgp(&[
+        "robot",
+        "inspect",
+        f.to_str().expect("utf8"),
+        "--ee",
+        "tool",
+    ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("xacro"));
     let _ = std::fs::remove_dir_all(&dir);

@@ -42,7 +42,12 @@ pub(crate) struct LinkGeometry {
 }
 
 impl LinkGeometry {
-    pub(crate) fn new(link: usize, frame: usize, frame_from_geom: Isometry3<f64>, shape: Shape) -> Self {
+    pub(crate) fn new(
+        link: usize,
+        frame: usize,
+        frame_from_geom: Isometry3<f64>,
+        shape: Shape,
+    ) -> Self {
         // `validate` was called before, so only a degenerate hull can fail; fall back to its AABB.
         let (parry, local) = shape.to_parry().unwrap_or_else(|| {
             let (c, h) = shape.local_aabb();
@@ -82,14 +87,27 @@ pub(crate) fn load_mesh_hull(
         candidates.push(PathBuf::from(path));
     } else {
         let p = Path::new(filename);
-        candidates.push(if p.is_absolute() { p.to_path_buf() } else { urdf_dir.join(p) });
+        candidates.push(if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            urdf_dir.join(p)
+        });
     }
     let Some(found) = candidates.iter().find(|c| c.is_file()) else {
-        return Err(format!("was not found (looked in {})", join_paths(&candidates)));
+        return Err(format!(
+            "was not found (looked in {})",
+            join_paths(&candidates)
+        ));
     };
-    let ext = found.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+    let ext = found
+        .extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
     if !matches!(ext.as_str(), "stl" | "obj") {
-        return Err(format!("has unsupported format '.{ext}' (STL and OBJ are supported)"));
+        return Err(format!(
+            "has unsupported format '.{ext}' (STL and OBJ are supported)"
+        ));
     }
     let loaded = mesh_loader::Loader::default()
         .load(found)
@@ -98,7 +116,13 @@ pub(crate) fn load_mesh_hull(
         .meshes
         .iter()
         .flat_map(|m| m.vertices.iter())
-        .map(|v| Point3::new(v[0] as f64 * scale.x, v[1] as f64 * scale.y, v[2] as f64 * scale.z))
+        .map(|v| {
+            Point3::new(
+                v[0] as f64 * scale.x,
+                v[1] as f64 * scale.y,
+                v[2] as f64 * scale.z,
+            )
+        })
         .filter(|p| p.coords.iter().all(|c| c.is_finite()))
         .collect();
     if points.len() < 4 {
@@ -108,7 +132,11 @@ pub(crate) fn load_mesh_hull(
 }
 
 fn join_paths(paths: &[PathBuf]) -> String {
-    paths.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// A fixed body of the world.
@@ -150,10 +178,23 @@ impl CollisionWorld {
     }
 
     /// Adds a body. Errors on invalid dimensions or a non-finite pose.
-    pub fn add(&mut self, name: &str, shape: Shape, world_from_body: Isometry3<f64>) -> Result<(), String> {
-        shape.validate().map_err(|m| format!("body '{name}': {m}"))?;
+    pub fn add(
+        &mut self,
+        name: &str,
+        shape: Shape,
+        world_from_body: Isometry3<f64>,
+    ) -> Result<(), String> {
+        shape
+            .validate()
+            .map_err(|m| format!("body '{name}': {m}"))?;
         let t = world_from_body.translation.vector;
-        if !t.iter().all(|v| v.is_finite()) || !world_from_body.rotation.coords.iter().all(|v| v.is_finite()) {
+        if !t.iter().all(|v| v.is_finite())
+            || !world_from_body
+                .rotation
+                .coords
+                .iter()
+                .all(|v| v.is_finite())
+        {
             return Err(format!("body '{name}': pose is not finite"));
         }
         let (parry, local) = shape
@@ -273,7 +314,12 @@ impl FkState {
 }
 
 /// Whether two robot geometries intersect at the state's configuration.
-pub(crate) fn geometries_intersect(model: &RobotModel, state: &FkState, a: usize, b: usize) -> bool {
+pub(crate) fn geometries_intersect(
+    model: &RobotModel,
+    state: &FkState,
+    a: usize,
+    b: usize,
+) -> bool {
     let ga = &model.geometries[a];
     let gb = &model.geometries[b];
     let pa = to_pose(&(state.frames[ga.frame] * ga.frame_from_shape));
@@ -345,7 +391,11 @@ pub fn in_collision(model: &RobotModel, state: &mut FkState, world: &CollisionWo
 }
 
 /// The first colliding pair, named (robot vs world before self-collision).
-pub fn first_collision(model: &RobotModel, state: &mut FkState, world: &CollisionWorld) -> Option<CollisionPair> {
+pub fn first_collision(
+    model: &RobotModel,
+    state: &mut FkState,
+    world: &CollisionWorld,
+) -> Option<CollisionPair> {
     let (g, other) = first_collision_index(model, state, world)?;
     let link = model.links[model.geometries[g].link].name.clone();
     Some(match other {
@@ -376,8 +426,13 @@ fn first_collision_index(
             }
             for (b, body) in world.bodies.iter().enumerate() {
                 if aabbs_overlap(aabb, &body.aabb, 0.0)
-                    && query::intersection_test(&cache.poses[g], &*geom.parry, &body.pose, &*body.parry)
-                        .is_ok_and(|r| r.intersecting)
+                    && query::intersection_test(
+                        &cache.poses[g],
+                        &*geom.parry,
+                        &body.pose,
+                        &*body.parry,
+                    )
+                    .is_ok_and(|r| r.intersecting)
                 {
                     return Some((g, ProximityOther::World(b)));
                 }
@@ -441,7 +496,13 @@ pub fn proximities(
                 if !aabbs_overlap(aabb, &body.aabb, margin) {
                     continue;
                 }
-                if let Ok(Some(c)) = query::contact(&cache.poses[g], &*geom.parry, &body.pose, &*body.parry, margin) {
+                if let Ok(Some(c)) = query::contact(
+                    &cache.poses[g],
+                    &*geom.parry,
+                    &body.pose,
+                    &*body.parry,
+                    margin,
+                ) {
                     push(g, ProximityOther::World(b), c);
                 }
             }
@@ -452,7 +513,13 @@ pub fn proximities(
             continue;
         }
         let (ga, gb) = (&model.geometries[a], &model.geometries[b]);
-        if let Ok(Some(c)) = query::contact(&cache.poses[a], &*ga.parry, &cache.poses[b], &*gb.parry, margin) {
+        if let Ok(Some(c)) = query::contact(
+            &cache.poses[a],
+            &*ga.parry,
+            &cache.poses[b],
+            &*gb.parry,
+            margin,
+        ) {
             push(
                 a,
                 ProximityOther::Robot {
@@ -493,7 +560,9 @@ mod tests {
         let mut w = CollisionWorld::new();
         w.add(
             "wall",
-            Shape::Box { half_extents: Vector3::new(0.05, 1.0, 1.0) },
+            Shape::Box {
+                half_extents: Vector3::new(0.05, 1.0, 1.0),
+            },
             Isometry3::translation(0.5, 0.0, 1.0),
         )
         .expect("valid");
@@ -513,7 +582,9 @@ mod tests {
         let mut w = CollisionWorld::new();
         w.add(
             "block",
-            Shape::Box { half_extents: Vector3::new(0.1, 0.1, 0.1) },
+            Shape::Box {
+                half_extents: Vector3::new(0.1, 0.1, 0.1),
+            },
             Isometry3::translation(0.0, 0.0, 1.0),
         )
         .expect("valid");
@@ -533,7 +604,11 @@ mod tests {
         s.update(&m, &[0.0, 0.0, 0.0, 0.4, 0.0]);
         proximities(&m, &mut s, &w, 0.0, &mut out);
         let p = out.iter().find(|p| p.link == arm).expect("penetrating");
-        assert!(p.distance < 0.0 && (p.distance + 0.05).abs() < 1e-6, "{}", p.distance);
+        assert!(
+            p.distance < 0.0 && (p.distance + 0.05).abs() < 1e-6,
+            "{}",
+            p.distance
+        );
     }
 
     #[test]
@@ -544,7 +619,7 @@ mod tests {
         s.update(&m, &[0.0, 0.0, 0.0, 0.0, 0.0]);
         assert!(!in_collision(&m, &mut s, &w));
         assert!(
-            m.self_collision_pairs().iter().any(|p| *p == ("base", "hand")),
+            m.self_collision_pairs().contains(&("base", "hand")),
             "{:?}",
             m.self_collision_pairs()
         );
@@ -555,14 +630,28 @@ mod tests {
         let mut w = CollisionWorld::new();
         w.add(
             "table",
-            Shape::Box { half_extents: Vector3::new(0.4, 1.1, 0.05) },
+            Shape::Box {
+                half_extents: Vector3::new(0.4, 1.1, 0.05),
+            },
             Isometry3::translation(2.0, 0.0, 0.6),
         )
         .expect("valid");
-        assert_eq!(w.body_containing(&Point3::new(2.0, 0.5, 0.6), 0.0).map(|b| b.name.as_str()), Some("table"));
-        assert!(w.body_containing(&Point3::new(2.0, 0.5, 0.7), 0.0).is_none());
-        assert!(w.body_containing(&Point3::new(2.0, 0.5, 0.7), 0.06).is_some());
-        let (_, d) = w.point_distance(&Point3::new(2.0, 0.0, 0.75)).expect("one body");
+        assert_eq!(
+            w.body_containing(&Point3::new(2.0, 0.5, 0.6), 0.0)
+                .map(|b| b.name.as_str()),
+            Some("table")
+        );
+        assert!(
+            w.body_containing(&Point3::new(2.0, 0.5, 0.7), 0.0)
+                .is_none()
+        );
+        assert!(
+            w.body_containing(&Point3::new(2.0, 0.5, 0.7), 0.06)
+                .is_some()
+        );
+        let (_, d) = w
+            .point_distance(&Point3::new(2.0, 0.0, 0.75))
+            .expect("one body");
         assert!((d - 0.1).abs() < 1e-9);
     }
 
@@ -573,6 +662,10 @@ mod tests {
           <limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"#;
         let m = RobotModel::from_urdf_str(urdf, "b").expect("loads despite the mesh");
         assert_eq!(m.geometry_count(), 0);
-        assert!(m.warnings().iter().any(|w| w.contains("a.stl")), "{:?}", m.warnings());
+        assert!(
+            m.warnings().iter().any(|w| w.contains("a.stl")),
+            "{:?}",
+            m.warnings()
+        );
     }
 }

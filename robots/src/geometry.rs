@@ -76,14 +76,23 @@ impl Shape {
                 if half_length.is_finite() && *half_length >= 0.0 {
                     Ok(())
                 } else {
-                    Err(format!("capsule length must be finite and >= 0, got {}", 2.0 * half_length))
+                    Err(format!(
+                        "capsule length must be finite and >= 0, got {}",
+                        2.0 * half_length
+                    ))
                 }
             }
             Shape::Convex { points } => {
                 if points.len() < 4 {
-                    return Err(format!("convex hull needs at least 4 points, got {}", points.len()));
+                    return Err(format!(
+                        "convex hull needs at least 4 points, got {}",
+                        points.len()
+                    ));
                 }
-                if points.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
+                if points
+                    .iter()
+                    .any(|p| !p.coords.iter().all(|c| c.is_finite()))
+                {
                     return Err("convex hull has a non-finite vertex".to_string());
                 }
                 Ok(())
@@ -108,7 +117,10 @@ impl Shape {
                 // parry's cylinder axis is +y; rotate it onto +z.
                 Isometry3::from_parts(
                     nalgebra::Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
                 ),
             ),
             Shape::Sphere { radius } => (SharedShape::ball(*radius), identity),
@@ -130,7 +142,10 @@ impl Shape {
             Shape::Cylinder {
                 radius,
                 half_length,
-            } => (Point3::origin(), Vector3::new(*radius, *radius, *half_length)),
+            } => (
+                Point3::origin(),
+                Vector3::new(*radius, *radius, *half_length),
+            ),
             Shape::Sphere { radius } => (Point3::origin(), Vector3::repeat(*radius)),
             Shape::Capsule {
                 radius,
@@ -226,8 +241,12 @@ mod tests {
         let (sb, _) = b.to_parry().expect("box");
         let pa = to_pose(&Isometry3::identity());
         let pb = to_pose(&Isometry3::translation(2.0, 0.0, 0.0));
-        let d1 = query::distance(&pa, &*sa, &pb, &*sb).expect("supported").distance;
-        let d2 = query::distance(&pb, &*sb, &pa, &*sa).expect("supported").distance;
+        let d1 = query::distance(&pa, &*sa, &pb, &*sb)
+            .expect("supported")
+            .distance;
+        let d2 = query::distance(&pb, &*sb, &pa, &*sa)
+            .expect("supported")
+            .distance;
         assert!((d1 - 1.25).abs() < 1e-9, "{d1}");
         assert!((d2 - 1.25).abs() < 1e-9, "{d2}");
     }

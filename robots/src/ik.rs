@@ -117,7 +117,10 @@ pub enum IkFailure {
         body: String,
     },
     /// No attempt reached the target.
-    #[error("target out of reach: the closest attempt stopped {distance:.3} m away{}", limits_note(at_limits))]
+    #[error(
+        "target out of reach: the closest attempt stopped {distance:.3} m away{}",
+        limits_note(at_limits)
+    )]
     OutOfReach {
         /// Smallest remaining distance over all attempts (metres).
         distance: f64,
@@ -131,7 +134,9 @@ pub enum IkFailure {
         pair: CollisionPair,
     },
     /// The target was reached but the axis alignment could not be met.
-    #[error("orientation not met: the end-effector axis stays {angle_deg:.1} degrees from the requested direction")]
+    #[error(
+        "orientation not met: the end-effector axis stays {angle_deg:.1} degrees from the requested direction"
+    )]
     Orientation {
         /// Remaining angle in degrees.
         angle_deg: f64,
@@ -195,13 +200,22 @@ impl<'a> IkSolver<'a> {
     ///
     /// # Errors
     /// [`IkFailure`] with the reason.
-    pub fn solve(&mut self, target: &Point3<f64>, options: &IkOptions, seed: u64) -> Result<IkSolution, IkFailure> {
+    pub fn solve(
+        &mut self,
+        target: &Point3<f64>,
+        options: &IkOptions,
+        seed: u64,
+    ) -> Result<IkSolution, IkFailure> {
         if !target.coords.iter().all(|v| v.is_finite()) {
-            return Err(IkFailure::Invalid(format!("target {target:?} is not finite")));
+            return Err(IkFailure::Invalid(format!(
+                "target {target:?} is not finite"
+            )));
         }
         let n = self.model.dof();
         if let Some(s) = &options.seed_configuration {
-            self.model.check_configuration(s).map_err(IkFailure::Invalid)?;
+            self.model
+                .check_configuration(s)
+                .map_err(IkFailure::Invalid)?;
         }
         if let Some(body) = self.world.body_containing(target, 0.0) {
             return Err(IkFailure::TargetInObstacle {
@@ -237,7 +251,8 @@ impl<'a> IkSolver<'a> {
                     if !repaired {
                         self.state.update(self.model, &q);
                         if best_collision.is_none() {
-                            best_collision = collision::first_collision(self.model, &mut self.state, self.world);
+                            best_collision =
+                                collision::first_collision(self.model, &mut self.state, self.world);
                         }
                         continue;
                     }
@@ -254,10 +269,19 @@ impl<'a> IkSolver<'a> {
             });
         }
         let (distance, at_limits) = best_miss.unwrap_or((f64::INFINITY, Vec::new()));
-        Err(IkFailure::OutOfReach { distance, at_limits })
+        Err(IkFailure::OutOfReach {
+            distance,
+            at_limits,
+        })
     }
 
-    fn finish(&mut self, mut q: Vec<f64>, target: &Point3<f64>, options: &IkOptions, attempts: usize) -> IkSolution {
+    fn finish(
+        &mut self,
+        mut q: Vec<f64>,
+        target: &Point3<f64>,
+        options: &IkOptions,
+        attempts: usize,
+    ) -> IkSolution {
         q[2] = wrap_angle(q[2]);
         self.state.update(self.model, &q);
         let reached = self.state.ee_position(self.model);
@@ -273,7 +297,14 @@ impl<'a> IkSolver<'a> {
         }
     }
 
-    fn seed(&self, q: &mut [f64], target: &Point3<f64>, options: &IkOptions, attempt: usize, rng: &mut SmallRng) {
+    fn seed(
+        &self,
+        q: &mut [f64],
+        target: &Point3<f64>,
+        options: &IkOptions,
+        attempt: usize,
+        rng: &mut SmallRng,
+    ) {
         let model = self.model;
         if attempt == 0
             && let Some(s) = &options.seed_configuration
@@ -284,11 +315,9 @@ impl<'a> IkSolver<'a> {
         let rest = model.rest();
         q.copy_from_slice(rest);
         if attempt > 0 {
-            for i in BASE_DOF..q.len() {
-                let l = model.limits[i];
+            for (qi, l) in q.iter_mut().zip(&model.limits).skip(BASE_DOF) {
                 let span = if l.kind == JointKind::Linear { 0.1 } else { 0.6 };
-                let v = q[i] + span * (rng.random::<f64>() * 2.0 - 1.0);
-                q[i] = l.clamp(v);
+                *qi = l.clamp(*qi + span * (rng.random::<f64>() * 2.0 - 1.0));
             }
         }
         // Place the base so the rest end effector lands on the target's xy, heading random.
@@ -312,7 +341,14 @@ impl<'a> IkSolver<'a> {
     }
 
     /// Damped least-squares descent on the position (and alignment) error.
-    fn descend(&mut self, q: &mut [f64], target: &Point3<f64>, options: &IkOptions, iterations: usize, _repair: bool) -> Outcome {
+    fn descend(
+        &mut self,
+        q: &mut [f64],
+        target: &Point3<f64>,
+        options: &IkOptions,
+        iterations: usize,
+        _repair: bool,
+    ) -> Outcome {
         let model = self.model;
         let n = q.len();
         let mut out = Outcome::default();
@@ -330,9 +366,14 @@ impl<'a> IkSolver<'a> {
                 let w = u.cross(&a.world_axis);
                 out.angle = u.dot(&a.world_axis).clamp(-1.0, 1.0).acos();
                 // Rotate u towards the world axis; the angle-scaled axis is the desired rotation.
-                let omega = if w.norm() > 1e-12 { w.normalize() * out.angle } else if out.angle > 1.0 {
+                let omega = if w.norm() > 1e-12 {
+                    w.normalize() * out.angle
+                } else if out.angle > 1.0 {
                     // Antiparallel: any perpendicular axis.
-                    u.cross(&Vector3::x()).try_normalize(1e-9).unwrap_or(Vector3::y()) * out.angle
+                    u.cross(&Vector3::x())
+                        .try_normalize(1e-9)
+                        .unwrap_or(Vector3::y())
+                        * out.angle
                 } else {
                     Vector3::zeros()
                 };
@@ -348,7 +389,9 @@ impl<'a> IkSolver<'a> {
                     }
                 }
             }
-            let aligned = options.alignment.is_none_or(|a| out.angle <= a.tolerance * 0.5);
+            let aligned = options
+                .alignment
+                .is_none_or(|a| out.angle <= a.tolerance * 0.5);
             if (out.error <= options.tolerance * 0.5 && aligned) || it == iterations {
                 break;
             }
@@ -371,14 +414,22 @@ impl<'a> IkSolver<'a> {
 
     /// A damped step that drops the joints a plain step would push past their limits (active
     /// set), so a joint resting on a limit does not stall the others.
-    fn constrained_step(&mut self, q: &[f64], m: usize, err: &SVector<f64, ROWS>, z: &mut [f64], damping: f64) -> Vec<f64> {
+    fn constrained_step(
+        &mut self,
+        q: &[f64],
+        m: usize,
+        err: &SVector<f64, ROWS>,
+        z: &mut [f64],
+        damping: f64,
+    ) -> Vec<f64> {
         let n = q.len();
         let mut dq = self.damped_step(m, err, z, damping);
         for _ in 0..3 {
             let mut changed = false;
             for i in 0..n {
                 let l = self.model.limits[i];
-                let pushes_out = (q[i] <= l.lower + 1e-9 && dq[i] < 0.0) || (q[i] >= l.upper - 1e-9 && dq[i] > 0.0);
+                let pushes_out = (q[i] <= l.lower + 1e-9 && dq[i] < 0.0)
+                    || (q[i] >= l.upper - 1e-9 && dq[i] > 0.0);
                 if pushes_out && self.rows[i..].iter().step_by(n).take(m).any(|v| *v != 0.0) {
                     for r in 0..m {
                         self.rows[r * n + i] = 0.0;
@@ -437,7 +488,11 @@ impl<'a> IkSolver<'a> {
         // Limit the step so the linearisation holds: 0.3 m / 0.5 rad at most per iteration.
         let mut scale: f64 = 1.0;
         for (i, d) in dq.iter().enumerate() {
-            let cap = if self.model.limits[i].kind == JointKind::Linear { 0.3 } else { 0.5 };
+            let cap = if self.model.limits[i].kind == JointKind::Linear {
+                0.3
+            } else {
+                0.5
+            };
             if d.abs() > cap {
                 scale = scale.min(cap / d.abs());
             }
@@ -456,7 +511,13 @@ impl<'a> IkSolver<'a> {
         let mut pj2 = Matrix3xX::zeros(n);
         for _ in 0..options.repair_iterations {
             self.state.update(model, q);
-            collision::proximities(model, &mut self.state, self.world, margin, &mut self.proximities);
+            collision::proximities(
+                model,
+                &mut self.state,
+                self.world,
+                margin,
+                &mut self.proximities,
+            );
             if self.proximities.iter().all(|p| p.distance > 0.0)
                 && !collision::in_collision(model, &mut self.state, self.world)
             {
@@ -476,22 +537,29 @@ impl<'a> IkSolver<'a> {
                     self.rows[r * n + c] = self.jac[(r, c)];
                 }
             }
-            self.proximities.sort_by(|a, b| a.distance.total_cmp(&b.distance));
+            self.proximities
+                .sort_by(|a, b| a.distance.total_cmp(&b.distance));
             let mut m = 3;
             for prox in self.proximities.iter().take(ROWS - 3) {
                 // d(distance)/dq = -n^T J_robot (+ n^T J_other for self pairs).
-                self.state.point_jacobian(model, prox.frame, &prox.point_robot, &mut pj);
+                self.state
+                    .point_jacobian(model, prox.frame, &prox.point_robot, &mut pj);
                 let other = match prox.other {
                     ProximityOther::Robot { frame, .. } => {
-                        self.state.point_jacobian(model, frame, &prox.point_other, &mut pj2);
+                        self.state
+                            .point_jacobian(model, frame, &prox.point_other, &mut pj2);
                         true
                     }
                     ProximityOther::World(_) => false,
                 };
                 for c in 0..n {
-                    let mut g = -(prox.normal.x * pj[(0, c)] + prox.normal.y * pj[(1, c)] + prox.normal.z * pj[(2, c)]);
+                    let mut g = -(prox.normal.x * pj[(0, c)]
+                        + prox.normal.y * pj[(1, c)]
+                        + prox.normal.z * pj[(2, c)]);
                     if other {
-                        g += prox.normal.x * pj2[(0, c)] + prox.normal.y * pj2[(1, c)] + prox.normal.z * pj2[(2, c)];
+                        g += prox.normal.x * pj2[(0, c)]
+                            + prox.normal.y * pj2[(1, c)]
+                            + prox.normal.z * pj2[(2, c)];
                     }
                     self.rows[m * n + c] = g;
                 }
@@ -504,7 +572,8 @@ impl<'a> IkSolver<'a> {
         }
         self.state.update(model, q);
         let p = self.state.ee_position(model);
-        (p - target).norm() <= options.tolerance && !collision::in_collision(model, &mut self.state, self.world)
+        (p - target).norm() <= options.tolerance
+            && !collision::in_collision(model, &mut self.state, self.world)
     }
 }
 
@@ -549,9 +618,14 @@ mod tests {
         let w = CollisionWorld::new();
         let mut ik = IkSolver::new(&m, &w);
         // Highest tool point: 0.5 + 0.4 + 0.7 = 1.6 m.
-        let err = ik.solve(&Point3::new(0.0, 0.0, 2.6), &IkOptions::default(), 3).expect_err("too high");
+        let err = ik
+            .solve(&Point3::new(0.0, 0.0, 2.6), &IkOptions::default(), 3)
+            .expect_err("too high");
         match &err {
-            IkFailure::OutOfReach { distance, at_limits } => {
+            IkFailure::OutOfReach {
+                distance,
+                at_limits,
+            } => {
                 assert!((distance - 1.0).abs() < 0.05, "{distance}");
                 assert!(at_limits.iter().any(|j| j == "lift"), "{at_limits:?}");
             }
@@ -564,23 +638,52 @@ mod tests {
     fn target_inside_obstacle_is_rejected_first() {
         let m = RobotModel::from_urdf_str(ARM, "tool").expect("loads");
         let mut w = CollisionWorld::new();
-        w.add("table", Shape::Box { half_extents: Vector3::new(0.4, 0.4, 0.05) }, Isometry3::translation(2.0, 0.0, 0.6))
-            .expect("valid");
+        w.add(
+            "table",
+            Shape::Box {
+                half_extents: Vector3::new(0.4, 0.4, 0.05),
+            },
+            Isometry3::translation(2.0, 0.0, 0.6),
+        )
+        .expect("valid");
         let mut ik = IkSolver::new(&m, &w);
-        let err = ik.solve(&Point3::new(2.0, 0.1, 0.62), &IkOptions::default(), 0).expect_err("inside");
-        assert!(matches!(err, IkFailure::TargetInObstacle { ref body, .. } if body == "table"), "{err}");
-        assert!(ik.solve(&Point3::new(f64::NAN, 0.0, 1.0), &IkOptions::default(), 0).is_err());
+        let err = ik
+            .solve(&Point3::new(2.0, 0.1, 0.62), &IkOptions::default(), 0)
+            .expect_err("inside");
+        assert!(
+            matches!(err, IkFailure::TargetInObstacle { ref body, .. } if body == "table"),
+            "{err}"
+        );
+        assert!(
+            ik.solve(&Point3::new(f64::NAN, 0.0, 1.0), &IkOptions::default(), 0)
+                .is_err()
+        );
     }
 
     #[test]
     fn solution_is_collision_free_next_to_a_table() {
         let m = RobotModel::from_urdf_str(ARM, "tool").expect("loads");
         let mut w = CollisionWorld::new();
-        w.add("table", Shape::Box { half_extents: Vector3::new(0.4, 0.4, 0.05) }, Isometry3::translation(2.0, 0.0, 0.6))
-            .expect("valid");
+        w.add(
+            "table",
+            Shape::Box {
+                half_extents: Vector3::new(0.4, 0.4, 0.05),
+            },
+            Isometry3::translation(2.0, 0.0, 0.6),
+        )
+        .expect("valid");
         let mut ik = IkSolver::new(&m, &w);
-        for (i, t) in [Point3::new(2.0, 0.0, 0.75), Point3::new(1.8, 0.3, 0.7), Point3::new(2.3, -0.2, 0.9)].iter().enumerate() {
-            let s = ik.solve(t, &IkOptions::default(), i as u64).expect("reachable over the table");
+        for (i, t) in [
+            Point3::new(2.0, 0.0, 0.75),
+            Point3::new(1.8, 0.3, 0.7),
+            Point3::new(2.3, -0.2, 0.9),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let s = ik
+                .solve(t, &IkOptions::default(), i as u64)
+                .expect("reachable over the table");
             let mut st = FkState::new(&m);
             st.update(&m, &s.q);
             assert!(!collision::in_collision(&m, &mut st, &w), "target {t}");
@@ -601,7 +704,9 @@ mod tests {
             }),
             ..IkOptions::default()
         };
-        let s = ik.solve(&Point3::new(1.0, 0.5, 0.6), &opts, 5).expect("top-down reach");
+        let s = ik
+            .solve(&Point3::new(1.0, 0.5, 0.6), &opts, 5)
+            .expect("top-down reach");
         let mut st = FkState::new(&m);
         st.update(&m, &s.q);
         let x = st.ee_pose(&m).rotation * Vector3::x();

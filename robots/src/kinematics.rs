@@ -195,14 +195,21 @@ mod tests {
             );
         let axis = nalgebra::Unit::new_normalize(Vector3::new(1.0, 0.0, 1.0));
         let elbow = Isometry3::from_parts(Translation3::new(0.4, 0.0, 0.0), rpy(0.0, 0.1, 0.0))
-            * Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(&axis, q[5]));
+            * Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&axis, q[5]),
+            );
         base * lift * shoulder * elbow * Point3::new(0.3, 0.0, 0.05)
     }
 
     #[test]
     fn fk_matches_naive_chain_product() {
         let m = model();
-        assert_eq!(m.dof(), 6, "base + lift + shoulder + elbow; the mimic is not a variable");
+        assert_eq!(
+            m.dof(),
+            6,
+            "base + lift + shoulder + elbow; the mimic is not a variable"
+        );
         let mut s = FkState::new(&m);
         for q in [
             [0.0; 6],
@@ -238,10 +245,16 @@ mod tests {
             let rm = s.frames[frame].rotation;
             let fd = (pp - pm) / (2.0 * h);
             let col = jac.column(i);
-            assert!((fd - col).norm() < 1e-6, "position column {i}: fd {fd} analytic {col}");
+            assert!(
+                (fd - col).norm() < 1e-6,
+                "position column {i}: fd {fd} analytic {col}"
+            );
             let w = (rp * rm.inverse()).scaled_axis() / (2.0 * h);
             let rcol = rjac.column(i);
-            assert!((w - rcol).norm() < 1e-6, "rotation column {i}: fd {w} analytic {rcol}");
+            assert!(
+                (w - rcol).norm() < 1e-6,
+                "rotation column {i}: fd {w} analytic {rcol}"
+            );
         }
     }
 
@@ -250,7 +263,10 @@ mod tests {
         let m = model();
         let tool = m.link_index("tool").expect("tool");
         let side = m.link_index("side").expect("side");
-        for q in [[0.5, -0.2, 0.4, 0.1, 0.3, -0.7], [1.0, 2.0, -2.5, 0.4, -1.5, 2.2]] {
+        for q in [
+            [0.5, -0.2, 0.4, 0.1, 0.3, -0.7],
+            [1.0, 2.0, -2.5, 0.4, -1.5, 2.2],
+        ] {
             let ee_local = Point3::from(m.links[tool].frame_from_link.translation.vector);
             finite_difference_check(&m, &q, m.link_frame(tool), ee_local);
             // The mimic joint's frame: its column lands on the leader's variable.

@@ -259,15 +259,15 @@ impl RobotModel {
         };
         match toml_path {
             Some(toml_path) => {
-                let text = std::fs::read_to_string(&toml_path).map_err(|source| RobotError::Io {
-                    path: toml_path.clone(),
-                    source,
-                })?;
-                let config: RobotToml =
-                    toml::from_str(&text).map_err(|e| RobotError::Config {
+                let text =
+                    std::fs::read_to_string(&toml_path).map_err(|source| RobotError::Io {
                         path: toml_path.clone(),
-                        message: describe_toml_error(&text, &e),
+                        source,
                     })?;
+                let config: RobotToml = toml::from_str(&text).map_err(|e| RobotError::Config {
+                    path: toml_path.clone(),
+                    message: describe_toml_error(&text, &e),
+                })?;
                 let dir = toml_path.parent().unwrap_or(Path::new("."));
                 let urdf_path = dir.join(&config.urdf);
                 Self::build(&urdf_path, Some(&toml_path), config, options)
@@ -335,7 +335,11 @@ impl RobotModel {
         let mut link_index: HashMap<&str, usize> = HashMap::new();
         for (i, l) in robot.links.iter().enumerate() {
             if link_index.insert(l.name.as_str(), i).is_some() {
-                return Err(invalid(&upath, format!("link '{}'", l.name), "declared twice".into()));
+                return Err(invalid(
+                    &upath,
+                    format!("link '{}'", l.name),
+                    "declared twice".into(),
+                ));
             }
         }
         let mut joint_index: HashMap<&str, usize> = HashMap::new();
@@ -371,7 +375,11 @@ impl RobotModel {
             }
             parent_joint[child] = Some(j);
             if !all_finite(&*joint.origin.xyz) || !all_finite(&*joint.origin.rpy) {
-                return Err(invalid(&upath, element, "origin has a non-finite number".into()));
+                return Err(invalid(
+                    &upath,
+                    element,
+                    "origin has a non-finite number".into(),
+                ));
             }
             let movable = matches!(
                 joint.joint_type,
@@ -398,14 +406,26 @@ impl RobotModel {
             ) {
                 let a = Vector3::from(*joint.axis.xyz);
                 if !all_finite(a.as_slice()) || a.norm() < 1e-9 {
-                    return Err(invalid(&upath, element, format!("axis {a:?} is zero or not finite")));
+                    return Err(invalid(
+                        &upath,
+                        element,
+                        format!("axis {a:?} is zero or not finite"),
+                    ));
                 }
             }
         }
-        let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&i| parent_joint[i].is_none())
+            .collect();
         let root = match roots.as_slice() {
             [r] => *r,
-            [] => return Err(invalid(&upath, "robot".into(), "the joints form a cycle".into())),
+            [] => {
+                return Err(invalid(
+                    &upath,
+                    "robot".into(),
+                    "the joints form a cycle".into(),
+                ));
+            }
             many => {
                 let names: Vec<&str> = many.iter().map(|&i| robot.links[i].name.as_str()).collect();
                 return Err(invalid(
@@ -435,7 +455,10 @@ impl RobotModel {
             invalid(
                 &cfg_path,
                 "ee_link".into(),
-                format!("link '{ee_name}' is not in the URDF; candidates: {}", ee_candidates(&robot).join(", ")),
+                format!(
+                    "link '{ee_name}' is not in the URDF; candidates: {}",
+                    ee_candidates(&robot).join(", ")
+                ),
             )
         })?;
         let mut chain_joints: Vec<usize> = Vec::new();
@@ -447,7 +470,11 @@ impl RobotModel {
                 l = link_index[robot.joints[j].parent.link.as_str()];
                 guard += 1;
                 if guard > robot.joints.len() {
-                    return Err(invalid(&upath, "robot".into(), "the joints form a cycle".into()));
+                    return Err(invalid(
+                        &upath,
+                        "robot".into(),
+                        "the joints form a cycle".into(),
+                    ));
                 }
             }
             chain_joints.reverse();
@@ -455,12 +482,20 @@ impl RobotModel {
 
         for name in config.fixed.keys() {
             if !joint_index.contains_key(name.as_str()) {
-                return Err(invalid(&cfg_path, format!("fixed.{name}"), "no such joint in the URDF".into()));
+                return Err(invalid(
+                    &cfg_path,
+                    format!("fixed.{name}"),
+                    "no such joint in the URDF".into(),
+                ));
             }
         }
         for (name, v) in &config.fixed {
             if !v.is_finite() {
-                return Err(invalid(&cfg_path, format!("fixed.{name}"), format!("value {v} is not finite")));
+                return Err(invalid(
+                    &cfg_path,
+                    format!("fixed.{name}"),
+                    format!("value {v} is not finite"),
+                ));
             }
         }
         let [cl, cu] = config.joints.continuous_limits;
@@ -484,9 +519,21 @@ impl RobotModel {
         // Planning variables.
         let mut joint_names: Vec<String> = BASE_JOINT_NAMES.iter().map(|s| s.to_string()).collect();
         let mut limits = vec![
-            JointLimit { lower: config.base.x[0], upper: config.base.x[1], kind: JointKind::Linear },
-            JointLimit { lower: config.base.y[0], upper: config.base.y[1], kind: JointKind::Linear },
-            JointLimit { lower: f64::NEG_INFINITY, upper: f64::INFINITY, kind: JointKind::Wrapping },
+            JointLimit {
+                lower: config.base.x[0],
+                upper: config.base.x[1],
+                kind: JointKind::Linear,
+            },
+            JointLimit {
+                lower: config.base.y[0],
+                upper: config.base.y[1],
+                kind: JointKind::Linear,
+            },
+            JointLimit {
+                lower: f64::NEG_INFINITY,
+                upper: f64::INFINITY,
+                kind: JointKind::Wrapping,
+            },
         ];
         let mut values: Vec<Option<JointValue>> = vec![None; robot.joints.len()];
         let mut warnings = Vec::new();
@@ -508,7 +555,11 @@ impl RobotModel {
                 continue;
             }
             let limit = match joint.joint_type {
-                urdf_rs::JointType::Continuous => JointLimit { lower: cl, upper: cu, kind: JointKind::Angular },
+                urdf_rs::JointType::Continuous => JointLimit {
+                    lower: cl,
+                    upper: cu,
+                    kind: JointKind::Angular,
+                },
                 urdf_rs::JointType::Prismatic => JointLimit {
                     lower: joint.limit.lower,
                     upper: joint.limit.upper,
@@ -520,7 +571,11 @@ impl RobotModel {
                     kind: JointKind::Angular,
                 },
             };
-            values[j] = Some(JointValue::Var { var: joint_names.len(), scale: 1.0, offset: 0.0 });
+            values[j] = Some(JointValue::Var {
+                var: joint_names.len(),
+                scale: 1.0,
+                offset: 0.0,
+            });
             joint_names.push(joint.name.clone());
             limits.push(limit);
         }
@@ -542,7 +597,10 @@ impl RobotModel {
             }
             let v = if let Some(m) = &joint.mimic {
                 let Some(&leader) = joint_index.get(m.joint.as_str()) else {
-                    return Err(format!("mimics '{}', which is not a joint of the URDF", m.joint));
+                    return Err(format!(
+                        "mimics '{}', which is not a joint of the URDF",
+                        m.joint
+                    ));
                 };
                 let mult = m.multiplier.unwrap_or(1.0);
                 let off = m.offset.unwrap_or(0.0);
@@ -573,12 +631,13 @@ impl RobotModel {
             Ok(v)
         }
         for j in 0..robot.joints.len() {
-            resolve(j, &robot, &joint_index, &config, &mut values, 0).map_err(|m| {
-                invalid(&upath, format!("joint '{}'", robot.joints[j].name), m)
-            })?;
+            resolve(j, &robot, &joint_index, &config, &mut values, 0)
+                .map_err(|m| invalid(&upath, format!("joint '{}'", robot.joints[j].name), m))?;
             if matches!(
                 robot.joints[j].joint_type,
-                urdf_rs::JointType::Floating | urdf_rs::JointType::Planar | urdf_rs::JointType::Spherical
+                urdf_rs::JointType::Floating
+                    | urdf_rs::JointType::Planar
+                    | urdf_rs::JointType::Spherical
             ) {
                 warnings.push(format!(
                     "joint '{}' ({:?}) is held at identity: the virtual base replaces floating and planar joints",
@@ -602,14 +661,18 @@ impl RobotModel {
         let mut joints: Vec<MovingJoint> = Vec::new();
         let mut queue = std::collections::VecDeque::from([root]);
         while let Some(l) = queue.pop_front() {
-            let Some(parent_info) = links[l].clone() else { continue };
+            let Some(parent_info) = links[l].clone() else {
+                continue;
+            };
             for &j in &children[l] {
                 let joint = &robot.joints[j];
                 let child = link_index[joint.child.link.as_str()];
                 let origin = parent_info.frame_from_link * iso_from_pose(&joint.origin);
                 let motion = match joint.joint_type {
                     urdf_rs::JointType::Prismatic => Some(Motion::Prismatic),
-                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => Some(Motion::Revolute),
+                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                        Some(Motion::Revolute)
+                    }
                     _ => None,
                 };
                 let axis = Unit::new_normalize(Vector3::from(*joint.axis.xyz));
@@ -661,7 +724,11 @@ impl RobotModel {
             .enumerate()
             .map(|(i, l)| {
                 l.ok_or_else(|| {
-                    invalid(&upath, format!("link '{}'", robot.links[i].name), "not reachable from the root".into())
+                    invalid(
+                        &upath,
+                        format!("link '{}'", robot.links[i].name),
+                        "not reachable from the root".into(),
+                    )
                 })
             })
             .collect::<Result<_, _>>()?;
@@ -669,7 +736,13 @@ impl RobotModel {
         // Rest posture.
         let mut rest: Vec<f64> = limits
             .iter()
-            .map(|l| if l.kind == JointKind::Wrapping { 0.0 } else { l.clamp(0.0) })
+            .map(|l| {
+                if l.kind == JointKind::Wrapping {
+                    0.0
+                } else {
+                    l.clamp(0.0)
+                }
+            })
             .collect();
         rest[0] = 0.0;
         rest[1] = 0.0;
@@ -678,45 +751,68 @@ impl RobotModel {
                 return Err(invalid(
                     &cfg_path,
                     format!("ik.rest.{name}"),
-                    format!("not a planning joint; planning joints: {}", joint_names[BASE_DOF..].join(", ")),
+                    format!(
+                        "not a planning joint; planning joints: {}",
+                        joint_names[BASE_DOF..].join(", ")
+                    ),
                 ));
             };
             if !limits[i].contains(*v) {
                 return Err(invalid(
                     &cfg_path,
                     format!("ik.rest.{name}"),
-                    format!("{v} is outside the joint limits [{}, {}]", limits[i].lower, limits[i].upper),
+                    format!(
+                        "{v} is outside the joint limits [{}, {}]",
+                        limits[i].lower, limits[i].upper
+                    ),
                 ));
             }
             rest[i] = *v;
         }
 
-        let mut fixed_values: Vec<(String, f64)> = config.fixed.iter().map(|(k, v)| (k.clone(), *v)).collect();
+        let mut fixed_values: Vec<(String, f64)> =
+            config.fixed.iter().map(|(k, v)| (k.clone(), *v)).collect();
         fixed_values.sort_by(|a, b| a.0.cmp(&b.0));
 
         let search: Vec<PathBuf> = {
-            let base = toml_path.and_then(Path::parent).map(Path::to_path_buf).unwrap_or_default();
+            let base = toml_path
+                .and_then(Path::parent)
+                .map(Path::to_path_buf)
+                .unwrap_or_default();
             config.mesh_search().iter().map(|p| base.join(p)).collect()
         };
-        let urdf_dir = urdf_path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let urdf_dir = urdf_path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default();
         let mut geometries = Vec::new();
         for (li, link) in robot.links.iter().enumerate() {
             for (ci, coll) in link.collision.iter().enumerate() {
                 let element = format!("link '{}' collision {}", link.name, ci);
                 if !all_finite(&*coll.origin.xyz) || !all_finite(&*coll.origin.rpy) {
-                    return Err(invalid(&upath, element, "origin has a non-finite number".into()));
+                    return Err(invalid(
+                        &upath,
+                        element,
+                        "origin has a non-finite number".into(),
+                    ));
                 }
                 let shape = match &coll.geometry {
-                    urdf_rs::Geometry::Box { size } => Shape::Box { half_extents: Vector3::from(**size) * 0.5 },
-                    urdf_rs::Geometry::Cylinder { radius, length } => {
-                        Shape::Cylinder { radius: *radius, half_length: length * 0.5 }
-                    }
-                    urdf_rs::Geometry::Capsule { radius, length } => {
-                        Shape::Capsule { radius: *radius, half_length: length * 0.5 }
-                    }
+                    urdf_rs::Geometry::Box { size } => Shape::Box {
+                        half_extents: Vector3::from(**size) * 0.5,
+                    },
+                    urdf_rs::Geometry::Cylinder { radius, length } => Shape::Cylinder {
+                        radius: *radius,
+                        half_length: length * 0.5,
+                    },
+                    urdf_rs::Geometry::Capsule { radius, length } => Shape::Capsule {
+                        radius: *radius,
+                        half_length: length * 0.5,
+                    },
                     urdf_rs::Geometry::Sphere { radius } => Shape::Sphere { radius: *radius },
                     urdf_rs::Geometry::Mesh { filename, scale } => {
-                        let scale = scale.map(|s| Vector3::from(*s)).unwrap_or(Vector3::repeat(1.0));
+                        let scale = scale
+                            .map(|s| Vector3::from(*s))
+                            .unwrap_or(Vector3::repeat(1.0));
                         match collision::load_mesh_hull(filename, &urdf_dir, &search, &scale) {
                             Ok(points) => Shape::Convex { points },
                             Err(why) => {
@@ -728,7 +824,9 @@ impl RobotModel {
                         }
                     }
                 };
-                shape.validate().map_err(|m| invalid(&upath, element.clone(), m))?;
+                shape
+                    .validate()
+                    .map_err(|m| invalid(&upath, element.clone(), m))?;
                 let info = &links[li];
                 geometries.push(LinkGeometry::new(
                     li,
@@ -741,10 +839,18 @@ impl RobotModel {
         let mut skip: HashSet<(usize, usize)> = HashSet::new();
         for [a, b] in &config.collision.skip_pairs {
             let ia = *link_index.get(a.as_str()).ok_or_else(|| {
-                invalid(&cfg_path, "collision.skip_pairs".into(), format!("no link '{a}' in the URDF"))
+                invalid(
+                    &cfg_path,
+                    "collision.skip_pairs".into(),
+                    format!("no link '{a}' in the URDF"),
+                )
             })?;
             let ib = *link_index.get(b.as_str()).ok_or_else(|| {
-                invalid(&cfg_path, "collision.skip_pairs".into(), format!("no link '{b}' in the URDF"))
+                invalid(
+                    &cfg_path,
+                    "collision.skip_pairs".into(),
+                    format!("no link '{b}' in the URDF"),
+                )
             })?;
             skip.insert((ia.min(ib), ia.max(ib)));
         }
@@ -800,8 +906,13 @@ impl RobotModel {
             .filter(|&(a, b)| collision::geometries_intersect(self, &state, a, b))
             .collect();
         for &(a, b) in &colliding {
-            let (la, lb) = (&self.links[self.geometries[a].link].name, &self.links[self.geometries[b].link].name);
-            tracing::debug!("self-collision pair {la} / {lb} overlaps at the rest posture: not checked");
+            let (la, lb) = (
+                &self.links[self.geometries[a].link].name,
+                &self.links[self.geometries[b].link].name,
+            );
+            tracing::debug!(
+                "self-collision pair {la} / {lb} overlaps at the rest posture: not checked"
+            );
         }
         self.self_pairs.retain(|p| !colliding.contains(p));
     }
@@ -870,7 +981,11 @@ impl RobotModel {
     /// Checks a configuration's length and finiteness; `Err` says which entry is wrong.
     pub fn check_configuration(&self, q: &[f64]) -> Result<(), String> {
         if q.len() != self.dof() {
-            return Err(format!("configuration has {} values, the robot has {} joints", q.len(), self.dof()));
+            return Err(format!(
+                "configuration has {} values, the robot has {} joints",
+                q.len(),
+                self.dof()
+            ));
         }
         if let Some(i) = q.iter().position(|v| !v.is_finite()) {
             return Err(format!("{} = {} is not finite", self.joint_names[i], q[i]));
@@ -892,7 +1007,11 @@ impl RobotModel {
     pub fn difference(&self, a: &[f64], b: &[f64], out: &mut [f64]) {
         for i in 0..out.len() {
             let d = b[i] - a[i];
-            out[i] = if self.limits[i].kind == JointKind::Wrapping { wrap_angle(d) } else { d };
+            out[i] = if self.limits[i].kind == JointKind::Wrapping {
+                wrap_angle(d)
+            } else {
+                d
+            };
         }
     }
 
@@ -901,7 +1020,11 @@ impl RobotModel {
         let mut s = 0.0;
         for i in 0..a.len() {
             let d = b[i] - a[i];
-            let d = if self.limits[i].kind == JointKind::Wrapping { wrap_angle(d) } else { d };
+            let d = if self.limits[i].kind == JointKind::Wrapping {
+                wrap_angle(d)
+            } else {
+                d
+            };
             s += d * d;
         }
         s.sqrt()
@@ -969,7 +1092,13 @@ fn ee_candidates(robot: &urdf_rs::Robot) -> Vec<String> {
         .take(12)
         .collect();
     if c.is_empty() {
-        c = robot.links.iter().rev().take(6).map(|l| l.name.clone()).collect();
+        c = robot
+            .links
+            .iter()
+            .rev()
+            .take(6)
+            .map(|l| l.name.clone())
+            .collect();
     }
     c
 }
@@ -1005,14 +1134,18 @@ mod tests {
     #[test]
     fn base_joints_come_first() {
         let m = RobotModel::from_urdf_str(TWO_LINK, "tool").expect("loads");
-        assert_eq!(m.joint_names(), &["base_x", "base_y", "base_yaw", "j1", "j2"]);
+        assert_eq!(
+            m.joint_names(),
+            &["base_x", "base_y", "base_yaw", "j1", "j2"]
+        );
         assert_eq!(m.limits()[4].lower, -PI);
         assert_eq!(m.limits()[2].kind, JointKind::Wrapping);
     }
 
     #[test]
     fn empty_urdf_is_refused() {
-        let err = RobotModel::from_urdf_str(r#"<robot name="x"></robot>"#, "tool").expect_err("empty");
+        let err =
+            RobotModel::from_urdf_str(r#"<robot name="x"></robot>"#, "tool").expect_err("empty");
         assert!(matches!(err, RobotError::EmptyUrdf { .. }), "{err}");
         assert!(err.to_string().contains("xacro"));
     }
@@ -1034,7 +1167,8 @@ mod tests {
 
     #[test]
     fn malformed_xml_is_an_error() {
-        let err = RobotModel::from_urdf_str("<robot name='x'><link name='a'>", "a").expect_err("bad");
+        let err =
+            RobotModel::from_urdf_str("<robot name='x'><link name='a'>", "a").expect_err("bad");
         assert!(matches!(err, RobotError::Urdf { .. }), "{err}");
     }
 
@@ -1050,7 +1184,10 @@ mod tests {
         for a in [-10.0, -PI, 0.0, PI, 3.5, 100.0] {
             let w = wrap_angle(a);
             assert!(w > -PI - 1e-12 && w <= PI + 1e-12);
-            assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
+            assert!(
+                ((a - w) / (2.0 * PI)).fract().abs() < 1e-9
+                    || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9
+            );
         }
     }
 }

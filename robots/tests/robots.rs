@@ -14,7 +14,8 @@ fn root() -> PathBuf {
 }
 
 fn load(dir: &str) -> RobotModel {
-    RobotModel::load(&root().join(dir), &LoadOptions::default()).unwrap_or_else(|e| panic!("{dir}: {e}"))
+    RobotModel::load(&root().join(dir), &LoadOptions::default())
+        .unwrap_or_else(|e| panic!("{dir}: {e}"))
 }
 
 fn zero(model: &RobotModel) -> Vec<f64> {
@@ -30,7 +31,10 @@ fn assert_close(a: Point3<f64>, b: [f64; 3], tol: f64) {
 fn pr2_layout_and_zero_pose() {
     let m = load("robots/pr2");
     assert_eq!(m.dof(), 11);
-    assert_eq!(&m.joint_names()[..4], &["base_x", "base_y", "base_yaw", "torso_lift_joint"]);
+    assert_eq!(
+        &m.joint_names()[..4],
+        &["base_x", "base_y", "base_yaw", "torso_lift_joint"]
+    );
     assert_eq!(m.joint_names()[10], "r_wrist_roll_joint");
     assert_eq!(m.ee_link_name(), "r_gripper_tool_frame");
     assert_close(m.ee_position(&zero(&m)), [0.951, -0.188, 0.790675], 1e-9);
@@ -42,7 +46,13 @@ fn hsr_layout_and_zero_pose() {
     assert_eq!(m.dof(), 8);
     assert_eq!(
         &m.joint_names()[3..],
-        &["arm_lift_joint", "arm_flex_joint", "arm_roll_joint", "wrist_flex_joint", "wrist_roll_joint"]
+        &[
+            "arm_lift_joint",
+            "arm_flex_joint",
+            "arm_roll_joint",
+            "wrist_flex_joint",
+            "wrist_roll_joint"
+        ]
     );
     assert_close(m.ee_position(&zero(&m)), [0.158, 0.078, 0.8255], 1e-9);
 }
@@ -68,8 +78,15 @@ fn rest_postures_are_collision_free() {
         let mut s = FkState::new(&m);
         s.update(&m, m.rest());
         let w = CollisionWorld::new();
-        assert!(!in_collision(&m, &mut s, &w), "{dir}: {:?}", robots::collision::first_collision(&m, &mut s, &w));
-        assert!(m.self_collision_pairs().len() > 10, "{dir}: self-collision is checked");
+        assert!(
+            !in_collision(&m, &mut s, &w),
+            "{dir}: {:?}",
+            robots::collision::first_collision(&m, &mut s, &w)
+        );
+        assert!(
+            m.self_collision_pairs().len() > 10,
+            "{dir}: self-collision is checked"
+        );
     }
 }
 
@@ -86,7 +103,13 @@ fn ik_success_rate(dir: &str, targets: usize) -> f64 {
             .limits()
             .iter()
             .enumerate()
-            .map(|(i, l)| if i < 3 { 0.0 } else { l.lower + rng.random::<f64>() * (l.upper - l.lower) })
+            .map(|(i, l)| {
+                if i < 3 {
+                    0.0
+                } else {
+                    l.lower + rng.random::<f64>() * (l.upper - l.lower)
+                }
+            })
             .collect();
         s.update(&m, &q);
         if in_collision(&m, &mut s, &w) {
@@ -126,11 +149,23 @@ fn real_pr2_urdf_loads_unchanged() {
         eprintln!("../shared/robots/real not present: skipped");
         return;
     };
-    let m = RobotModel::load(&path, &LoadOptions { ee_link: Some("r_gripper_tool_frame".into()) }).expect("loads");
+    let m = RobotModel::load(
+        &path,
+        &LoadOptions {
+            ee_link: Some("r_gripper_tool_frame".into()),
+        },
+    )
+    .expect("loads");
     assert_eq!(m.dof(), 11, "{:?}", m.joint_names());
     assert_close(m.ee_position(&zero(&m)), [0.951, -0.188, 0.7907], 1e-3);
-    assert!(m.warnings().iter().any(|w| w.contains("mesh")), "missing meshes are reported");
-    assert!(m.geometry_count() >= 5, "primitive collision elements are kept");
+    assert!(
+        m.warnings().iter().any(|w| w.contains("mesh")),
+        "missing meshes are reported"
+    );
+    assert!(
+        m.geometry_count() >= 5,
+        "primitive collision elements are kept"
+    );
 }
 
 #[test]
@@ -139,14 +174,73 @@ fn real_hsr_urdf_loads_unchanged() {
         eprintln!("../shared/robots/real not present: skipped");
         return;
     };
-    let m = RobotModel::load(&path, &LoadOptions { ee_link: Some("hand_palm_link".into()) }).expect("loads");
-    assert_eq!(m.dof(), 8, "the zero-range FT-sensor joint is fixed: {:?}", m.joint_names());
+    let m = RobotModel::load(
+        &path,
+        &LoadOptions {
+            ee_link: Some("hand_palm_link".into()),
+        },
+    )
+    .expect("loads");
+    assert_eq!(
+        m.dof(),
+        8,
+        "the zero-range FT-sensor joint is fixed: {:?}",
+        m.joint_names()
+    );
     assert_close(m.ee_position(&zero(&m)), [0.158, 0.078, 0.8255], 1e-3);
 }
 
 #[test]
 fn bare_urdf_without_ee_lists_candidates() {
-    let err = RobotModel::load(&root().join("robots/pr2/pr2.urdf"), &LoadOptions::default()).expect_err("no ee");
+    let err = RobotModel::load(&root().join("robots/pr2/pr2.urdf"), &LoadOptions::default())
+        .expect_err("no ee");
     let msg = err.to_string();
-    assert!(msg.contains("--ee") && msg.contains("r_gripper_tool_frame"), "{msg}");
+    assert!(
+        msg.contains("--ee") && msg.contains("r_gripper_tool_frame"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn meshes_resolve_relative_and_through_package_paths() {
+    let dir = root().join("robots/tests/data");
+    let urdf = dir.join("mesh_bot.urdf");
+    let m = RobotModel::load(
+        &urdf,
+        &LoadOptions {
+            ee_link: Some("tool".into()),
+        },
+    )
+    .expect("loads");
+    // Relative mesh (scaled to 0.2 m) resolves; the package:// one has no search path here.
+    assert_eq!(m.geometry_count(), 1, "{:?}", m.warnings());
+    assert!(
+        m.warnings().iter().any(|w| w.contains("package://pkg_a")),
+        "{:?}",
+        m.warnings()
+    );
+    let m = RobotModel::load(&dir.join("mesh_bot.toml"), &LoadOptions::default()).expect("loads");
+    assert_eq!(
+        m.geometry_count(),
+        2,
+        "search path resolves package://: {:?}",
+        m.warnings()
+    );
+    assert!(m.warnings().is_empty());
+    // The scaled hull is a 0.2 m cube at the link origin: a wall 0.15 m away does not touch it,
+    // a wall 0.05 m away does.
+    let mut s = FkState::new(&m);
+    s.update(&m, &zero(&m));
+    for (x, hit) in [(0.25, false), (0.14, true)] {
+        let mut w = CollisionWorld::new();
+        w.add(
+            "wall",
+            robots::Shape::Box {
+                half_extents: nalgebra::Vector3::new(0.05, 1.0, 1.0),
+            },
+            nalgebra::Isometry3::translation(x, 0.0, 0.0),
+        )
+        .expect("valid");
+        assert_eq!(in_collision(&m, &mut s, &w), hit, "wall at {x}");
+    }
 }
