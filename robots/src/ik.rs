@@ -316,7 +316,11 @@ impl<'a> IkSolver<'a> {
         q.copy_from_slice(rest);
         if attempt > 0 {
             for (qi, l) in q.iter_mut().zip(&model.limits).skip(BASE_DOF) {
-                let span = if l.kind == JointKind::Linear { 0.1 } else { 0.6 };
+                let span = if l.kind == JointKind::Linear {
+                    0.1
+                } else {
+                    0.6
+                };
                 *qi = l.clamp(*qi + span * (rng.random::<f64>() * 2.0 - 1.0));
             }
         }

@@ -1,0 +1,26 @@
+//! The R-LGP reachability graph (paper Section IV), its solution library, and the gRPC service
+//! that serves them.
+//!
+//! - [`workspace`]: a robot in a static world with the graph parameters, and its signature.
+//! - [`graph`]: `constructRG` (sampling validated by IK, k-nearest-neighbour edges by Eq. 3) and
+//!   path queries with lazy repair (edge checks, removal and replanning, Gaussian enhancement).
+//! - [`store`]: the solution library and graph store behind a storage trait (sled on disk).
+//! - [`engine`]: graph + library + statistics, shared by many callers; used in-process by the
+//!   planner and behind the gRPC service.
+//! - [`proto`]: the wire contract (`proto/reach/v1/reach.proto`): generated messages, server and
+//!   client, and the descriptor set for reflection.
+//! - [`service`]: the tonic service over an [`Engine`], with health and reflection ([`serve`]).
+
+pub mod engine;
+pub mod graph;
+pub mod params;
+pub mod proto;
+pub mod service;
+pub mod store;
+pub mod workspace;
+
+pub use engine::Engine;
+pub use graph::ReachGraph;
+pub use params::GraphParams;
+pub use service::{MAX_HEURISTIC_PAIRS, ReachService, serve};
+pub use workspace::Workspace;

@@ -1,0 +1,310 @@
+//! The wire contract (`proto/reach/v1/reach.proto`, package `rlgp.reach.v1`): the generated
+//! messages, the tonic server and client, the encoded descriptor set for reflection, and
+//! conversions from the engine's types.
+
+#[allow(
+    missing_docs,
+    unreachable_pub,
+    missing_debug_implementations,
+    rust_2018_idioms,
+    clippy::all,
+    clippy::pedantic,
+    clippy::unwrap_used,
+    rustdoc::all
+)]
+mod generated {
+    tonic::include_proto!("rlgp.reach.v1");
+}
+
+pub use generated::*;
+
+/// The encoded `FileDescriptorSet` of `reach.proto` (with source info), for gRPC reflection.
+pub const FILE_DESCRIPTOR_SET: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/reach_descriptor.bin"));
+
+// ----- conversions from the engine's types -----
+
+impl Point3 {
+    /// This point as nalgebra's, metres (world frame).
+    pub fn to_point(&self) -> nalgebra::Point3<f64> {
+        nalgebra::Point3::new(self.x, self.y, self.z)
+    }
+}
+
+impl From<[f64; 3]> for Point3 {
+    fn from(p: [f64; 3]) -> Point3 {
+        Point3 {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+        }
+    }
+}
+
+impl From<nalgebra::Point3<f64>> for Point3 {
+    fn from(p: nalgebra::Point3<f64>) -> Point3 {
+        Point3 {
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        }
+    }
+}
+
+impl From<&Point3> for nalgebra::Point3<f64> {
+    fn from(p: &Point3) -> nalgebra::Point3<f64> {
+        p.to_point()
+    }
+}
+
+/// `usize` to the wire's `uint64` (lossless on every supported platform).
+fn u64_of(v: usize) -> u64 {
+    u64::try_from(v).unwrap_or(u64::MAX)
+}
+
+impl From<&crate::params::GraphParams> for GraphParams {
+    fn from(p: &crate::params::GraphParams) -> GraphParams {
+        GraphParams {
+            n_nodes: u64_of(p.n_nodes),
+            k: u64_of(p.k),
+            k_max: u64_of(p.k_max),
+            k_step: u64_of(p.k_step),
+            w_x: p.w_x,
+            w_q: p.w_q,
+            w_c: p.w_c,
+            max_joint_step: p.max_joint_step,
+            max_base_step: p.max_base_step,
+            min_edge_steps: u64_of(p.min_edge_steps),
+            ik_cost_threshold: p.ik_cost_threshold,
+            max_replans: u64_of(p.max_replans),
+            build_sigma: p.build_sigma,
+            query_sigma: p.query_sigma,
+            sigma_shrink: p.sigma_shrink,
+            enhance_rounds: u64_of(p.enhance_rounds),
+            enhance_samples: u64_of(p.enhance_samples),
+            max_sample_factor: u64_of(p.max_sample_factor),
+            seed: p.seed,
+        }
+    }
+}
+
+impl Workspace {
+    /// The description of `ws`, with the graph's state (`built`, node and edge counts) given
+    /// by the caller.
+    pub fn describe(
+        ws: &crate::workspace::Workspace,
+        built: bool,
+        node_count: usize,
+        edge_count: usize,
+    ) -> Workspace {
+        let params = ws.params();
+        Workspace {
+            signature: ws.signature().to_string(),
+            robot: ws.model().name().to_string(),
+            joint_names: ws.model().joint_names().to_vec(),
+            bounds_min: Some(params.bounds_min.into()),
+            bounds_max: Some(params.bounds_max.into()),
+            node_count: u64_of(node_count),
+            edge_count: u64_of(edge_count),
+            built,
+            params: Some(params.into()),
+            scene: ws.scene().name.clone(),
+        }
+    }
+}
+
+impl BuildProgress {
+    /// An intermediate progress message (`done = false`, no counts yet).
+    pub fn from_progress(p: &crate::graph::BuildProgress) -> BuildProgress {
+        BuildProgress {
+            validated: u64_of(p.validated),
+            rejected: u64_of(p.rejected),
+            target: u64_of(p.target),
+            elapsed_s: p.elapsed.as_secs_f64(),
+            done: false,
+            node_count: 0,
+            edge_count: 0,
+        }
+    }
+
+    /// The final message of a build (`done = true`) from its report; `target` is `n_nodes`.
+    pub fn finished(report: &crate::graph::BuildReport, target: usize) -> BuildProgress {
+        BuildProgress {
+            validated: u64_of(report.nodes),
+            rejected: u64_of(report.rejected),
+            target: u64_of(target),
+            elapsed_s: report.elapsed.as_secs_f64(),
+            done: true,
+            node_count: u64_of(report.nodes),
+            edge_count: u64_of(report.edges),
+        }
+    }
+}
+
+impl From<crate::graph::Repairs> for Repairs {
+    fn from(r: crate::graph::Repairs) -> Repairs {
+        Repairs {
+            edges_checked: r.edges_checked,
+            edges_removed: r.edges_removed,
+            nodes_enhanced: r.nodes_enhanced,
+            replans: r.replans,
+        }
+    }
+}
+
+impl From<crate::engine::PathResult> for QueryPathResponse {
+    fn from(r: crate::engine::PathResult) -> QueryPathResponse {
+        QueryPathResponse {
+            path: r.path.into_iter().map(|q| Configuration { q }).collect(),
+            cost: r.cost,
+            from_library: r.from_library,
+            positions: r.positions.into_iter().map(Point3::from).collect(),
+            repairs: Some(r.repairs.into()),
+        }
+    }
+}
+
+impl FromIterator<crate::engine::HeuristicAnswer> for QueryHeuristicResponse {
+    fn from_iter<I: IntoIterator<Item = crate::engine::HeuristicAnswer>>(
+        answers: I,
+    ) -> QueryHeuristicResponse {
+        let mut out = QueryHeuristicResponse::default();
+        for a in answers {
+            out.costs.push(a.cost);
+            out.reasons.push(a.reason);
+            out.from_library.push(a.from_library);
+        }
+        out
+    }
+}
+
+impl From<crate::graph::NodeOrigin> for NodeOrigin {
+    fn from(o: crate::graph::NodeOrigin) -> NodeOrigin {
+        match o {
+            crate::graph::NodeOrigin::Sampled => NodeOrigin::Sampled,
+            crate::graph::NodeOrigin::Enhanced => NodeOrigin::Enhanced,
+            crate::graph::NodeOrigin::Endpoint => NodeOrigin::Endpoint,
+        }
+    }
+}
+
+impl From<crate::graph::Node> for Node {
+    fn from(n: crate::graph::Node) -> Node {
+        Node {
+            id: n.id,
+            position: Some(n.position.into()),
+            q: n.q,
+            ik_cost: n.ik_cost,
+            origin: NodeOrigin::from(n.origin).into(),
+        }
+    }
+}
+
+impl Graph {
+    /// The wire form of a snapshot of the graph of the workspace `signature`.
+    pub fn from_snapshot(snap: crate::graph::GraphSnapshot, signature: &str) -> Graph {
+        Graph {
+            nodes: snap.nodes.into_iter().map(Node::from).collect(),
+            edges: snap
+                .edges
+                .into_iter()
+                .map(|(from_id, to_id, e)| Edge {
+                    from_id,
+                    to_id,
+                    cost: e.cost,
+                    checked: e.checked,
+                })
+                .collect(),
+            removed_edges: snap
+                .removed
+                .into_iter()
+                .map(|r| RemovedEdge {
+                    from_id: r.from_id,
+                    to_id: r.to_id,
+                    reason: r.reason,
+                })
+                .collect(),
+            workspace_signature: signature.to_string(),
+            built: snap.built,
+        }
+    }
+}
+
+impl From<crate::engine::LatencySummary> for LatencySummary {
+    fn from(l: crate::engine::LatencySummary) -> LatencySummary {
+        LatencySummary {
+            count: l.count,
+            p50_us: l.p50_us,
+            p99_us: l.p99_us,
+            max_us: l.max_us,
+        }
+    }
+}
+
+impl From<crate::engine::EngineStats> for Stats {
+    fn from(s: crate::engine::EngineStats) -> Stats {
+        Stats {
+            queries: s.queries,
+            library_hits: s.library_hits,
+            failures: s.failures,
+            edges_checked: s.graph.edges_checked,
+            edges_removed: s.graph.edges_removed,
+            nodes_enhanced: s.graph.nodes_enhanced,
+            nodes_replaced: s.graph.nodes_replaced,
+            nodes_removed: s.graph.nodes_removed,
+            graph_queries: s.graph.queries,
+            build_time_s: s.build_seconds,
+            node_count: u64_of(s.nodes),
+            edge_count: u64_of(s.edges),
+            library_latency: Some(s.library_latency.into()),
+            graph_latency: Some(s.graph_latency.into()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prost::Message as _;
+
+    #[test]
+    fn descriptor_set_is_valid_for_reflection() {
+        assert!(!FILE_DESCRIPTOR_SET.is_empty());
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+            .build_v1()
+            .expect("reflection accepts the descriptor set");
+    }
+
+    #[test]
+    fn infinity_survives_the_wire() {
+        let r = QueryHeuristicResponse {
+            costs: vec![1.5, f64::INFINITY],
+            reasons: vec![String::new(), "goal is unreachable: x".to_string()],
+            from_library: vec![true, false],
+        };
+        let back = QueryHeuristicResponse::decode(r.encode_to_vec().as_slice()).expect("decodes");
+        assert_eq!(back, r);
+        assert!(back.costs[1].is_infinite() && back.costs[1] > 0.0);
+    }
+
+    #[test]
+    fn origins_map_to_named_values() {
+        let n = Node::from(crate::graph::Node {
+            id: 7,
+            position: [1.0, 2.0, 3.0],
+            q: vec![0.0; 4],
+            ik_cost: 0.25,
+            origin: crate::graph::NodeOrigin::Enhanced,
+        });
+        assert_eq!(n.origin(), NodeOrigin::Enhanced);
+        assert_eq!(
+            n.position,
+            Some(Point3 {
+                x: 1.0,
+                y: 2.0,
+                z: 3.0
+            })
+        );
+    }
+}

@@ -1,0 +1,694 @@
+//! The gRPC service: [`ReachService`] implements `rlgp.reach.v1.Reachability` over an
+//! [`Engine`], and [`serve`] runs it with health checking and reflection.
+//!
+//! Every engine call is synchronous and may be heavy (a build takes seconds, an uncached query
+//! milliseconds), so each runs on tokio's blocking pool; a panic there becomes INTERNAL and the
+//! server keeps serving. Until the graph is built, queries are refused with FAILED_PRECONDITION
+//! at once (they do not wait for a running build), and health reports NOT_SERVING.
+//!
+//! Health: both the overall status (service `""`) and `rlgp.reach.v1.Reachability` are
+//! NOT_SERVING until the graph is built, SERVING after, and NOT_SERVING again once shutdown
+//! starts (before in-flight requests are drained).
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use prost::Message as _;
+use tokio::sync::{mpsc, watch};
+use tokio_stream::StreamExt as _;
+use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tonic::{Request, Response, Status};
+use tonic_health::ServingStatus;
+use tonic_health::pb::health_server::HealthServer;
+use tonic_health::server::{HealthReporter, HealthService};
+
+use crate::engine::{Engine, EngineError};
+use crate::graph::{BuildReport, GraphError, QueryError};
+use crate::proto::{self, reachability_server::Reachability};
+
+/// Most pairs one QueryHeuristic request may carry (larger requests are INVALID_ARGUMENT).
+pub const MAX_HEURISTIC_PAIRS: usize = 100_000;
+
+/// Largest request the server decodes, bytes (100000 pairs take about 6.5 MB).
+pub const MAX_DECODING_MESSAGE_SIZE: usize = 16 * 1024 * 1024;
+
+/// Largest response the server encodes, bytes (big graphs in GetGraph). A larger graph is
+/// refused with RESOURCE_EXHAUSTED rather than failing inside the transport.
+pub const MAX_ENCODING_MESSAGE_SIZE: usize = 64 * 1024 * 1024;
+
+/// How long [`serve`] waits for in-flight requests after shutdown starts before it gives up
+/// on them (long-lived streams such as health `Watch` never end on their own).
+pub const DRAIN_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The fully qualified gRPC service name (`rlgp.reach.v1.Reachability`).
+pub const SERVICE_NAME: &str = proto::reachability_server::SERVICE_NAME;
+
+/// Progress messages buffered per BuildGraph stream; when a client reads slower than the
+/// build reports, intermediate messages are dropped (the final one never is).
+const PROGRESS_BUFFER: usize = 64;
+
+/// The Reachability service over one [`Engine`]. Cheap to clone (shared state).
+#[derive(Debug, Clone)]
+pub struct ReachService {
+    engine: Arc<Engine>,
+    health: HealthReporter,
+    /// Whether the graph is built (queries are answered only then). Never goes back to false.
+    ready: Arc<AtomicBool>,
+    /// Serialises health transitions; true once shutdown started (then nothing sets SERVING).
+    shutting_down: Arc<tokio::sync::Mutex<bool>>,
+}
+
+/// Why [`serve`] stopped with an error.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ServeError {
+    /// The reflection service could not be built from the descriptor sets.
+    #[error("cannot set up gRPC reflection: {0}")]
+    Reflection(#[from] tonic_reflection::server::Error),
+    /// The transport failed.
+    #[error("gRPC transport: {0}")]
+    Transport(#[from] tonic::transport::Error),
+}
+
+impl ReachService {
+    /// A service over `engine`, with its own health reporter: NOT_SERVING unless the graph is
+    /// already built (restored from the store). Waits for a build that is running elsewhere.
+    pub async fn new(engine: Arc<Engine>) -> ReachService {
+        let service = ReachService {
+            engine: Arc::clone(&engine),
+            health: HealthReporter::new(),
+            ready: Arc::new(AtomicBool::new(false)),
+            shutting_down: Arc::new(tokio::sync::Mutex::new(false)),
+        };
+        service.set_status(ServingStatus::NotServing).await;
+        let built = blocking("startup", move || engine.is_built())
+            .await
+            .unwrap_or(false);
+        if built {
+            service.mark_ready().await;
+        }
+        service
+    }
+
+    /// The engine.
+    pub fn engine(&self) -> &Arc<Engine> {
+        &self.engine
+    }
+
+    /// The health reporter (statuses of `""` and [`SERVICE_NAME`]).
+    pub fn health_reporter(&self) -> &HealthReporter {
+        &self.health
+    }
+
+    /// The `grpc.health.v1.Health` service reporting this service's statuses.
+    pub fn health_server(&self) -> HealthServer<HealthService> {
+        HealthServer::new(HealthService::from_health_reporter(self.health.clone()))
+    }
+
+    /// Whether the graph is built and queries are answered.
+    pub fn is_ready(&self) -> bool {
+        self.ready.load(Ordering::Acquire)
+    }
+
+    /// This service as a tonic server, with the message size limits of this module.
+    pub fn into_server(self) -> proto::reachability_server::ReachabilityServer<ReachService> {
+        proto::reachability_server::ReachabilityServer::new(self)
+            .max_decoding_message_size(MAX_DECODING_MESSAGE_SIZE)
+            .max_encoding_message_size(MAX_ENCODING_MESSAGE_SIZE)
+    }
+
+    /// Builds the graph if it is not built (on the blocking pool), calling `progress` after
+    /// every batch; on success the service becomes ready and health SERVING. Used by the
+    /// BuildGraph RPC and by the binary's startup build; concurrent calls wait for one build.
+    ///
+    /// # Errors
+    /// The [`Status`] the failure maps to (FAILED_PRECONDITION when too few nodes validate).
+    pub async fn build(
+        &self,
+        mut progress: impl FnMut(&crate::graph::BuildProgress) + Send + 'static,
+    ) -> Result<BuildReport, Status> {
+        let engine = Arc::clone(&self.engine);
+        let report = blocking("BuildGraph", move || engine.build(&mut |p| progress(&p)))
+            .await?
+            .map_err(|e| engine_status(&e))?;
+        self.mark_ready().await;
+        Ok(report)
+    }
+
+    /// Reports NOT_SERVING from now on (shutdown started); later builds do not change it.
+    pub async fn set_not_serving(&self) {
+        let mut down = self.shutting_down.lock().await;
+        *down = true;
+        self.set_status(ServingStatus::NotServing).await;
+    }
+
+    async fn mark_ready(&self) {
+        let down = self.shutting_down.lock().await;
+        self.ready.store(true, Ordering::Release);
+        if !*down {
+            self.set_status(ServingStatus::Serving).await;
+        }
+    }
+
+    async fn set_status(&self, status: ServingStatus) {
+        self.health.set_service_status("", status).await;
+        self.health.set_service_status(SERVICE_NAME, status).await;
+    }
+
+    fn check_signature(&self, given: &str) -> Result<(), Status> {
+        let ours = self.engine.workspace().signature();
+        if given.is_empty() || given == ours {
+            return Ok(());
+        }
+        Err(Status::failed_precondition(format!(
+            "workspace signature mismatch: the request is for {given}, this server serves {ours} \
+             (send an empty workspace_signature to skip the check)"
+        )))
+    }
+
+    fn require_built(&self) -> Result<(), Status> {
+        if self.is_ready() {
+            Ok(())
+        } else {
+            Err(not_built())
+        }
+    }
+
+    /// Validates a required point (present, finite, inside the box); `field` names it in the
+    /// error (built only on failure, so big requests do not format a name per point).
+    fn point(
+        &self,
+        p: Option<&proto::Point3>,
+        field: impl Fn() -> String,
+    ) -> Result<nalgebra::Point3<f64>, Status> {
+        let p = p
+            .ok_or_else(|| Status::invalid_argument(format!("{} is required", field())))?
+            .to_point();
+        let params = self.engine.workspace().params();
+        if !(p.iter().all(|v| v.is_finite()) && params.contains(&p)) {
+            crate::graph::check_point(params, &field(), &p)
+                .map_err(|e| engine_status(&EngineError::Query(e)))?;
+        }
+        Ok(p)
+    }
+}
+
+/// The graph is not built yet.
+fn not_built() -> Status {
+    Status::failed_precondition("graph not built: call BuildGraph")
+}
+
+/// Maps an engine failure to the status clients see.
+pub fn engine_status(e: &EngineError) -> Status {
+    match e {
+        EngineError::Query(q) => match q {
+            QueryError::NotFinite { .. } | QueryError::OutOfBounds { .. } => {
+                Status::invalid_argument(q.to_string())
+            }
+            QueryError::Unreachable { .. } | QueryError::NoPath { .. } => {
+                Status::not_found(q.to_string())
+            }
+            QueryError::NotBuilt => not_built(),
+        },
+        EngineError::Graph(g @ GraphError::TooFewNodes { .. }) => {
+            Status::failed_precondition(format!("cannot build the graph: {g}"))
+        }
+        EngineError::Graph(g) => Status::internal(g.to_string()),
+        EngineError::Store(s) => {
+            let message = s.to_string();
+            if message.contains("locked") {
+                Status::unavailable(message)
+            } else {
+                Status::internal(message)
+            }
+        }
+        EngineError::Deadline { .. } => Status::deadline_exceeded(e.to_string()),
+    }
+}
+
+/// Runs `f` on the blocking pool; a panic becomes INTERNAL (logged), and the server goes on.
+async fn blocking<T: Send + 'static>(
+    method: &'static str,
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, Status> {
+    tokio::task::spawn_blocking(f).await.map_err(|e| {
+        let what = if e.is_panic() {
+            let payload = e.into_panic();
+            let text = payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".to_string());
+            format!("panicked: {text}")
+        } else {
+            "was cancelled".to_string()
+        };
+        tracing::error!(method, "request handler {what}");
+        Status::internal(format!(
+            "{method}: internal error: the handler {what}; the server keeps serving"
+        ))
+    })
+}
+
+/// The client's deadline from the `grpc-timeout` request header, counted from `received`.
+fn request_deadline<T>(request: &Request<T>, received: Instant) -> Option<Instant> {
+    let value = request.metadata().get("grpc-timeout")?.to_str().ok()?;
+    let timeout = parse_grpc_timeout(value)?;
+    received.checked_add(timeout)
+}
+
+/// Parses a `grpc-timeout` value: at most 8 ASCII digits and a unit (`H` hours, `M` minutes,
+/// `S` seconds, `m` milliseconds, `u` microseconds, `n` nanoseconds), e.g. `100m`, `5S`.
+pub fn parse_grpc_timeout(value: &str) -> Option<Duration> {
+    let unit = value.chars().last()?;
+    let digits = &value[..value.len() - unit.len_utf8()];
+    if digits.is_empty() || digits.len() > 8 || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let n: u64 = digits.parse().ok()?;
+    Some(match unit {
+        'H' => Duration::from_secs(n * 3600),
+        'M' => Duration::from_secs(n * 60),
+        'S' => Duration::from_secs(n),
+        'm' => Duration::from_millis(n),
+        'u' => Duration::from_micros(n),
+        'n' => Duration::from_nanos(n),
+        _ => return None,
+    })
+}
+
+/// The deadline the engine works to: a little before the client's, so that our
+/// DEADLINE_EXCEEDED (saying how far it got) reaches the client before its own timer fires
+/// and before tonic cancels the call.
+fn engine_deadline(client: Option<Instant>, received: Instant) -> Option<Instant> {
+    client.map(|d| {
+        let budget = d.saturating_duration_since(received);
+        let margin = (budget / 20).min(Duration::from_millis(20));
+        d.checked_sub(margin).unwrap_or(d)
+    })
+}
+
+/// Logs a failed request at info and passes the status on.
+fn failed(method: &'static str, peer: Option<SocketAddr>, status: Status) -> Status {
+    tracing::info!(
+        method,
+        peer = ?peer,
+        code = ?status.code(),
+        "request failed: {}",
+        status.message()
+    );
+    status
+}
+
+impl ReachService {
+    async fn get_workspace_inner(&self) -> Result<proto::Workspace, Status> {
+        let ws = self.engine.workspace();
+        if !self.is_ready() {
+            // Answer at once during a build (the graph's lock is held by it).
+            return Ok(proto::Workspace::describe(ws, false, 0, 0));
+        }
+        let engine = Arc::clone(&self.engine);
+        let stats = blocking("GetWorkspace", move || engine.stats()).await?;
+        Ok(proto::Workspace::describe(
+            ws,
+            true,
+            stats.nodes,
+            stats.edges,
+        ))
+    }
+
+    async fn query_path_inner(
+        &self,
+        req: proto::QueryPathRequest,
+        deadline: Option<Instant>,
+    ) -> Result<proto::QueryPathResponse, Status> {
+        self.check_signature(&req.workspace_signature)?;
+        let start = self.point(req.start.as_ref(), || "start".to_string())?;
+        let goal = self.point(req.goal.as_ref(), || "goal".to_string())?;
+        self.require_built()?;
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(Status::deadline_exceeded(
+                "deadline exceeded before the query started",
+            ));
+        }
+        let engine = Arc::clone(&self.engine);
+        let result = blocking("QueryPath", move || engine.query_path(&start, &goal))
+            .await?
+            .map_err(|e| engine_status(&e))?;
+        Ok(result.into())
+    }
+
+    async fn query_heuristic_inner(
+        &self,
+        req: proto::QueryHeuristicRequest,
+        deadline: Option<Instant>,
+    ) -> Result<proto::QueryHeuristicResponse, Status> {
+        self.check_signature(&req.workspace_signature)?;
+        let n = req.pairs.len();
+        if n > MAX_HEURISTIC_PAIRS {
+            return Err(Status::invalid_argument(format!(
+                "at most {MAX_HEURISTIC_PAIRS} pairs per request, got {n}: split the request"
+            )));
+        }
+        // Bad points before "not built"; the engine validates them again (same messages).
+        let pairs = req
+            .pairs
+            .iter()
+            .enumerate()
+            .map(|(i, pair)| {
+                let start = self.point(pair.start.as_ref(), || format!("pairs[{i}].start"))?;
+                let goal = self.point(pair.goal.as_ref(), || format!("pairs[{i}].goal"))?;
+                Ok((start, goal))
+            })
+            .collect::<Result<Vec<_>, Status>>()?;
+        self.require_built()?;
+        if pairs.is_empty() {
+            return Ok(proto::QueryHeuristicResponse::default());
+        }
+        if deadline.is_some_and(|d| Instant::now() >= d) {
+            return Err(Status::deadline_exceeded(format!(
+                "deadline exceeded after 0 of {n} pairs"
+            )));
+        }
+        let engine = Arc::clone(&self.engine);
+        let answers = blocking("QueryHeuristic", move || engine.heuristic(&pairs, deadline))
+            .await?
+            .map_err(|e| engine_status(&e))?;
+        Ok(answers.into_iter().collect())
+    }
+
+    async fn get_graph_inner(&self, req: proto::GetGraphRequest) -> Result<proto::Graph, Status> {
+        self.check_signature(&req.workspace_signature)?;
+        let engine = Arc::clone(&self.engine);
+        let graph = blocking("GetGraph", move || {
+            let signature = engine.workspace().signature().to_string();
+            let graph = proto::Graph::from_snapshot(engine.snapshot(), &signature);
+            let len = graph.encoded_len();
+            (graph, len)
+        })
+        .await?;
+        let (graph, len) = graph;
+        if len > MAX_ENCODING_MESSAGE_SIZE {
+            return Err(Status::resource_exhausted(format!(
+                "the graph encodes to {len} bytes ({} nodes, {} edges), over the server's \
+                 {MAX_ENCODING_MESSAGE_SIZE}-byte message limit",
+                graph.nodes.len(),
+                graph.edges.len()
+            )));
+        }
+        Ok(graph)
+    }
+
+    async fn get_stats_inner(&self) -> Result<proto::Stats, Status> {
+        let engine = Arc::clone(&self.engine);
+        let stats = blocking("GetStats", move || engine.stats()).await?;
+        Ok(stats.into())
+    }
+}
+
+#[tonic::async_trait]
+impl Reachability for ReachService {
+    type BuildGraphStream = ReceiverStream<Result<proto::BuildProgress, Status>>;
+
+    async fn get_workspace(
+        &self,
+        request: Request<proto::GetWorkspaceRequest>,
+    ) -> Result<Response<proto::Workspace>, Status> {
+        let peer = request.remote_addr();
+        tracing::debug!(method = "GetWorkspace", peer = ?peer, "request");
+        self.get_workspace_inner()
+            .await
+            .map(Response::new)
+            .map_err(|s| failed("GetWorkspace", peer, s))
+    }
+
+    async fn build_graph(
+        &self,
+        request: Request<proto::BuildGraphRequest>,
+    ) -> Result<Response<Self::BuildGraphStream>, Status> {
+        let peer = request.remote_addr();
+        tracing::debug!(method = "BuildGraph", peer = ?peer, "request");
+        let req = request.into_inner();
+        self.check_signature(&req.workspace_signature)
+            .map_err(|s| failed("BuildGraph", peer, s))?;
+        let (tx, rx) = mpsc::channel(PROGRESS_BUFFER);
+        let service = self.clone();
+        let target = self.engine.workspace().params().n_nodes;
+        tokio::spawn(async move {
+            let progress_tx = tx.clone();
+            // The engine's own `done` report comes before the graph is saved: send ours after
+            // the build returns, so `done = true` is never followed by an error.
+            let result = service
+                .build(move |p| {
+                    if !p.done {
+                        // Lossy on purpose: a slow reader must not hold up the build.
+                        let _ = progress_tx.try_send(Ok(proto::BuildProgress::from_progress(p)));
+                    }
+                })
+                .await;
+            let last = match result {
+                Ok(report) => Ok(proto::BuildProgress::finished(&report, target)),
+                Err(status) => Err(failed("BuildGraph", peer, status)),
+            };
+            // The client may have gone; the build finished anyway.
+            let _ = tx.send(last).await;
+        });
+        Ok(Response::new(ReceiverStream::new(rx)))
+    }
+
+    async fn query_path(
+        &self,
+        request: Request<proto::QueryPathRequest>,
+    ) -> Result<Response<proto::QueryPathResponse>, Status> {
+        let received = Instant::now();
+        let deadline = request_deadline(&request, received);
+        let peer = request.remote_addr();
+        let req = request.into_inner();
+        tracing::debug!(
+            method = "QueryPath",
+            peer = ?peer,
+            start = ?req.start,
+            goal = ?req.goal,
+            "request"
+        );
+        self.query_path_inner(req, deadline)
+            .await
+            .map(Response::new)
+            .map_err(|s| failed("QueryPath", peer, s))
+    }
+
+    async fn query_heuristic(
+        &self,
+        request: Request<proto::QueryHeuristicRequest>,
+    ) -> Result<Response<proto::QueryHeuristicResponse>, Status> {
+        let received = Instant::now();
+        let deadline = engine_deadline(request_deadline(&request, received), received);
+        let peer = request.remote_addr();
+        let req = request.into_inner();
+        tracing::debug!(
+            method = "QueryHeuristic",
+            peer = ?peer,
+            pairs = req.pairs.len(),
+            timeout_ms = deadline.map(|d| d.saturating_duration_since(received).as_millis()),
+            "request"
+        );
+        self.query_heuristic_inner(req, deadline)
+            .await
+            .map(Response::new)
+            .map_err(|s| failed("QueryHeuristic", peer, s))
+    }
+
+    async fn get_graph(
+        &self,
+        request: Request<proto::GetGraphRequest>,
+    ) -> Result<Response<proto::Graph>, Status> {
+        let peer = request.remote_addr();
+        tracing::debug!(method = "GetGraph", peer = ?peer, "request");
+        self.get_graph_inner(request.into_inner())
+            .await
+            .map(Response::new)
+            .map_err(|s| failed("GetGraph", peer, s))
+    }
+
+    async fn get_stats(
+        &self,
+        request: Request<proto::GetStatsRequest>,
+    ) -> Result<Response<proto::Stats>, Status> {
+        let peer = request.remote_addr();
+        tracing::debug!(method = "GetStats", peer = ?peer, "request");
+        self.get_stats_inner()
+            .await
+            .map(Response::new)
+            .map_err(|s| failed("GetStats", peer, s))
+    }
+}
+
+/// Serves `engine` on `listener` until `shutdown` completes: the Reachability service, health
+/// (`grpc.health.v1.Health`) and reflection (v1 and v1alpha). See [`serve_service`].
+///
+/// # Errors
+/// [`ServeError`] when reflection cannot be set up or the transport fails.
+pub async fn serve(
+    engine: Arc<Engine>,
+    listener: tokio::net::TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let service = ReachService::new(engine).await;
+    serve_service(service, listener, shutdown).await
+}
+
+/// Serves `service` on `listener` until `shutdown` completes. Then health turns NOT_SERVING,
+/// the listener closes, and in-flight requests are drained (for at most [`DRAIN_TIMEOUT`];
+/// connections still open after that are left to the runtime's shutdown).
+///
+/// # Errors
+/// [`ServeError`] when reflection cannot be set up or the transport fails.
+pub async fn serve_service(
+    service: ReachService,
+    listener: tokio::net::TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let reflection_v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()?;
+    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()?;
+    let local = listener.local_addr().ok();
+    let incoming = TcpListenerStream::new(listener).map(|conn| {
+        conn.and_then(|stream| {
+            // Small request/response pairs: do not let Nagle hold them back.
+            stream.set_nodelay(true)?;
+            Ok(stream)
+        })
+    });
+
+    let (draining_tx, mut draining_rx) = watch::channel(false);
+    let health = service.clone();
+    let signal = async move {
+        shutdown.await;
+        health.set_not_serving().await;
+        tracing::info!("shutting down: health NOT_SERVING, draining in-flight requests");
+        let _ = draining_tx.send(true);
+    };
+
+    tracing::debug!(addr = ?local, "serving {SERVICE_NAME}, health and reflection");
+    let server = tonic::transport::Server::builder()
+        .add_service(service.health_server())
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
+        .add_service(service.into_server())
+        .serve_with_incoming_shutdown(incoming, signal);
+    tokio::pin!(server);
+    let drain_expired = async move {
+        if draining_rx.wait_for(|d| *d).await.is_err() {
+            std::future::pending::<()>().await;
+        }
+        tokio::time::sleep(DRAIN_TIMEOUT).await;
+    };
+    tokio::select! {
+        result = &mut server => result?,
+        () = drain_expired => tracing::warn!(
+            "requests still in flight {} s after shutdown started (streams such as health \
+             Watch never end on their own); closing anyway",
+            DRAIN_TIMEOUT.as_secs()
+        ),
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grpc_timeout_values_parse() {
+        assert_eq!(parse_grpc_timeout("100m"), Some(Duration::from_millis(100)));
+        assert_eq!(parse_grpc_timeout("5S"), Some(Duration::from_secs(5)));
+        assert_eq!(parse_grpc_timeout("2M"), Some(Duration::from_secs(120)));
+        assert_eq!(parse_grpc_timeout("1H"), Some(Duration::from_secs(3600)));
+        assert_eq!(parse_grpc_timeout("250u"), Some(Duration::from_micros(250)));
+        assert_eq!(
+            parse_grpc_timeout("99999999n"),
+            Some(Duration::from_nanos(99_999_999))
+        );
+        for bad in [
+            "",
+            "m",
+            "100",
+            "123456789m",
+            "10x",
+            "-1S",
+            "1.5S",
+            "1 S",
+            "10é",
+        ] {
+            assert_eq!(parse_grpc_timeout(bad), None, "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn engine_deadline_leaves_a_margin() {
+        let now = Instant::now();
+        let d = engine_deadline(Some(now + Duration::from_secs(1)), now).expect("a deadline");
+        assert_eq!(d, now + Duration::from_millis(980));
+        let d = engine_deadline(Some(now + Duration::from_millis(100)), now).expect("a deadline");
+        assert_eq!(d, now + Duration::from_millis(95));
+        assert_eq!(engine_deadline(None, now), None);
+    }
+
+    #[test]
+    fn errors_map_to_codes() {
+        let code = |e: EngineError| engine_status(&e).code();
+        let nan = QueryError::NotFinite {
+            field: "pairs[3].goal".into(),
+            point: [f64::NAN, 0.0, 0.0],
+        };
+        let s = engine_status(&EngineError::Query(nan));
+        assert_eq!(s.code(), tonic::Code::InvalidArgument);
+        assert!(s.message().contains("pairs[3].goal"), "{}", s.message());
+        assert_eq!(
+            code(EngineError::Query(QueryError::NoPath {
+                reason: "x".into()
+            })),
+            tonic::Code::NotFound
+        );
+        assert_eq!(
+            code(EngineError::Query(QueryError::Unreachable {
+                field: "start".into(),
+                reason: "too far".into()
+            })),
+            tonic::Code::NotFound
+        );
+        let s = engine_status(&EngineError::Query(QueryError::NotBuilt));
+        assert_eq!(s.code(), tonic::Code::FailedPrecondition);
+        assert_eq!(s.message(), "graph not built: call BuildGraph");
+        assert_eq!(
+            code(EngineError::Deadline { done: 1, total: 2 }),
+            tonic::Code::DeadlineExceeded
+        );
+        let locked = crate::store::StoreError::Backend {
+            path: "/db".into(),
+            message: "the database is locked by another process".into(),
+        };
+        assert_eq!(code(EngineError::Store(locked)), tonic::Code::Unavailable);
+        let other = crate::store::StoreError::Backend {
+            path: "/db".into(),
+            message: "disk full".into(),
+        };
+        assert_eq!(code(EngineError::Store(other)), tonic::Code::Internal);
+    }
+
+    #[tokio::test]
+    async fn a_panicking_handler_is_internal() {
+        let r: Result<(), Status> = blocking("Test", || panic!("boom")).await;
+        let s = r.expect_err("a panic is an error");
+        assert_eq!(s.code(), tonic::Code::Internal);
+        assert!(s.message().contains("boom"), "{}", s.message());
+    }
+}
