@@ -1,0 +1,7 @@
+"""``python -m rlgp``: see :mod:`rlgp.cli`."""
+
+import sys
+
+from rlgp.cli import main
+
+sys.exit(main())
