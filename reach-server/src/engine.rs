@@ -110,6 +110,29 @@ pub struct EngineStats {
     pub graph_latency: LatencySummary,
 }
 
+/// What `stats` and `is_built` report about the graph, refreshed whenever the graph changes, so
+/// they never wait behind a build or a long query.
+#[derive(Debug, Clone, Copy, Default)]
+struct GraphSummary {
+    built: bool,
+    counters: GraphCounters,
+    build_seconds: f64,
+    nodes: usize,
+    edges: usize,
+}
+
+impl GraphSummary {
+    fn of(g: &ReachGraph) -> GraphSummary {
+        GraphSummary {
+            built: g.is_built(),
+            counters: g.counters(),
+            build_seconds: g.build_seconds(),
+            nodes: g.node_count(),
+            edges: g.edge_count(),
+        }
+    }
+}
+
 #[derive(Debug, Default)]
 struct Latencies {
     library: VecDeque<f64>,
@@ -121,6 +144,7 @@ struct Latencies {
 pub struct Engine {
     ws: Arc<Workspace>,
     graph: Mutex<ReachGraph>,
+    summary: Mutex<GraphSummary>,
     store: Arc<dyn Store>,
     dirty: AtomicBool,
     queries: AtomicU64,
@@ -175,6 +199,7 @@ impl Engine {
         };
         Ok(Engine {
             ws,
+            summary: Mutex::new(GraphSummary::of(&graph)),
             graph: Mutex::new(graph),
             store,
             dirty: AtomicBool::new(false),
@@ -195,9 +220,9 @@ impl Engine {
         &self.store
     }
 
-    /// Whether the graph is built.
+    /// Whether the graph is built (does not wait for a build or query in progress).
     pub fn is_built(&self) -> bool {
-        self.lock_graph().is_built()
+        self.summary().built
     }
 
     /// Builds the graph if it is not built (idempotent), then saves it.
@@ -211,7 +236,9 @@ impl Engine {
     ) -> Result<BuildReport, EngineError> {
         let mut g = self.lock_graph();
         let was_built = g.is_built();
-        let report = g.build(progress)?;
+        let report = g.build(progress);
+        self.refresh(&g);
+        let report = report?;
         if !was_built {
             self.save_graph(&g)?;
         }
@@ -244,7 +271,9 @@ impl Engine {
             drop(g);
             return Ok(self.library_answer(hit, reversed, t0));
         }
-        let answer = match g.query(start, goal) {
+        let answer = g.query(start, goal);
+        self.refresh(&g);
+        let answer = match answer {
             Ok(a) => a,
             Err(e) => {
                 self.failures.fetch_add(1, Ordering::Relaxed);
@@ -252,7 +281,6 @@ impl Engine {
                 return Err(e.into());
             }
         };
-        drop(g);
         self.dirty.store(true, Ordering::Relaxed);
         let stored = StoredPath {
             path: answer.path.clone(),
@@ -260,7 +288,11 @@ impl Engine {
             positions: answer.positions.clone(),
         };
         let canonical = if reversed { stored.reversed() } else { stored };
-        self.store.put_path(sig, &key, &canonical)?;
+        // Store before releasing the graph: a caller waiting for the lock with the same question
+        // must find the answer when it looks again, not compute it a second time.
+        let saved = self.store.put_path(sig, &key, &canonical);
+        drop(g);
+        saved?;
         self.record(t0, false);
         Ok(PathResult {
             path: answer.path,
@@ -321,20 +353,22 @@ impl Engine {
 
     /// Runs `f` on the graph under its lock (for tools and tests that inspect it).
     pub fn with_graph<R>(&self, f: impl FnOnce(&mut ReachGraph) -> R) -> R {
-        f(&mut self.lock_graph())
+        let mut g = self.lock_graph();
+        let out = f(&mut g);
+        self.refresh(&g);
+        out
     }
 
-    /// Statistics.
+    /// Statistics (does not wait for a build or query in progress: the graph figures are those
+    /// of the last one finished).
     pub fn stats(&self) -> EngineStats {
-        let (graph, build_seconds, nodes, edges) = {
-            let g = self.lock_graph();
-            (
-                g.counters(),
-                g.build_seconds(),
-                g.node_count(),
-                g.edge_count(),
-            )
-        };
+        let GraphSummary {
+            counters: graph,
+            build_seconds,
+            nodes,
+            edges,
+            ..
+        } = self.summary();
         let lat = self
             .latencies
             .lock()
@@ -375,6 +409,20 @@ impl Engine {
         })?;
         self.store.save_graph(self.ws.signature(), &bytes)?;
         Ok(())
+    }
+
+    fn summary(&self) -> GraphSummary {
+        *self
+            .summary
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn refresh(&self, g: &ReachGraph) {
+        *self
+            .summary
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = GraphSummary::of(g);
     }
 
     fn lock_graph(&self) -> MutexGuard<'_, ReachGraph> {

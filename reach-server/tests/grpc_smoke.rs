@@ -3,110 +3,24 @@
 //! reflection. Then SIGTERM (exit 0) and a restart on the same database (graph and library
 //! restored). Every step is bounded in time; the child is killed even when a step fails.
 
-use std::io::{BufRead as _, BufReader};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
-use std::time::{Duration, Instant};
+mod common;
 
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use common::{Server, health, p3};
 use reach_server::proto::reachability_client::ReachabilityClient;
 use reach_server::proto::{
-    BuildGraphRequest, GetGraphRequest, GetStatsRequest, GetWorkspaceRequest, Point3, PointPair,
+    BuildGraphRequest, GetGraphRequest, GetStatsRequest, GetWorkspaceRequest, PointPair,
     QueryHeuristicRequest, QueryPathRequest,
 };
 use reach_server::service::{MAX_HEURISTIC_PAIRS, SERVICE_NAME};
 use tonic::Code;
 use tonic::transport::Channel;
-use tonic_health::pb::HealthCheckRequest;
 use tonic_health::pb::health_check_response::ServingStatus;
-use tonic_health::pb::health_client::HealthClient;
 
 /// Bound of the whole test.
 const TEST_TIMEOUT: Duration = Duration::from_secs(240);
-/// Bound of one wait for the child (its stdout line, its exit).
-const CHILD_TIMEOUT: Duration = Duration::from_secs(60);
-
-/// The child process, killed on drop (also when an assertion fails).
-struct Server {
-    child: Child,
-    addr: String,
-}
-
-impl Server {
-    fn start(scenario: &Path, db: &Path, extra: &[&str]) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_reach-server"))
-            .arg("--scenario")
-            .arg(scenario)
-            .arg("--db")
-            .arg(db)
-            .args(["--listen", "127.0.0.1:0"])
-            .args(extra)
-            .env("RUST_LOG", "info,reach_server=debug")
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("the binary starts");
-        let stdout = child.stdout.take().expect("stdout is piped");
-        let (tx, rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let Ok(line) = line else { break };
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        // Guard first, so that a timeout below still kills the child.
-        let mut server = Server {
-            child,
-            addr: String::new(),
-        };
-        let line = rx
-            .recv_timeout(CHILD_TIMEOUT)
-            .expect("the server prints its address in time");
-        let addr = line
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}"));
-        assert!(addr.starts_with("127.0.0.1:"), "{addr}");
-        server.addr = addr.to_string();
-        server
-    }
-
-    async fn channel(&self) -> Channel {
-        tonic::transport::Endpoint::from_shared(format!("http://{}", self.addr))
-            .expect("a valid URI")
-            .connect_timeout(Duration::from_secs(5))
-            .timeout(Duration::from_secs(60))
-            .connect()
-            .await
-            .expect("connects")
-    }
-
-    /// SIGTERM, then the exit status (bounded).
-    fn terminate(&mut self) -> std::process::ExitStatus {
-        let status = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
-            .status()
-            .expect("kill runs");
-        assert!(status.success());
-        let t0 = Instant::now();
-        loop {
-            if let Some(s) = self.child.try_wait().expect("try_wait") {
-                return s;
-            }
-            assert!(t0.elapsed() < CHILD_TIMEOUT, "no exit after SIGTERM");
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
 
 fn scenario(dir: &Path) -> PathBuf {
     let robot = Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/pr2");
@@ -118,25 +32,6 @@ fn scenario(dir: &Path) -> PathBuf {
     let path = dir.join("smoke.toml");
     std::fs::write(&path, text).expect("write the scenario");
     path
-}
-
-fn p3(p: [f64; 3]) -> Option<Point3> {
-    Some(Point3 {
-        x: p[0],
-        y: p[1],
-        z: p[2],
-    })
-}
-
-async fn health(channel: &Channel, service: &str) -> ServingStatus {
-    let mut h = HealthClient::new(channel.clone());
-    let r = h
-        .check(HealthCheckRequest {
-            service: service.to_string(),
-        })
-        .await
-        .expect("health check answers");
-    r.into_inner().status()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
