@@ -303,6 +303,37 @@ impl Engine {
         })
     }
 
+    /// The library's answer to `start -> goal`, if it holds one: validation and one store
+    /// lookup, never the graph, so it is cheap enough to call on an async thread before handing
+    /// a miss to [`Engine::query_path`] on a blocking thread. Counts as a query when it hits.
+    ///
+    /// # Errors
+    /// [`EngineError::Query`] for a bad point; [`EngineError::Store`].
+    pub fn lookup(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+    ) -> Result<Option<PathResult>, EngineError> {
+        let params = self.ws.params();
+        graph::check_point(params, "start", start)?;
+        graph::check_point(params, "goal", goal)?;
+        let t0 = Instant::now();
+        let (key, reversed) = PathKey::new(start, goal);
+        match self.store.get_path(self.ws.signature(), &key)? {
+            Some(hit) => {
+                self.queries.fetch_add(1, Ordering::Relaxed);
+                Ok(Some(self.library_answer(hit, reversed, t0)))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Nodes and edges of the graph as of the last finished operation (never waits).
+    pub fn graph_size(&self) -> (usize, usize) {
+        let s = self.summary();
+        (s.nodes, s.edges)
+    }
+
     /// Heuristic costs of many pairs, in order. Every point is validated first (a bad one fails
     /// the whole request, naming `pairs[i].start` or `pairs[i].goal`); an unreachable pair gets
     /// `f64::INFINITY` and its reason. Stops with [`EngineError::Deadline`] once `deadline`

@@ -37,6 +37,12 @@ use serde::{Deserialize, Serialize};
 use crate::params::GraphParams;
 use crate::workspace::Workspace;
 
+/// States of a motion the coarse pass of a query checks (the first three bisection levels).
+const COARSE_STATES: usize = 7;
+
+/// Cross pairs tried when removals have split the graph in two.
+const REJOIN_PAIRS: usize = 12;
+
 /// Two positions closer than this (metres) are the same node: a query endpoint reuses it.
 pub const SAME_NODE_DISTANCE: f64 = 1e-3;
 
@@ -555,6 +561,9 @@ impl ReachGraph {
                 repairs.replans += 1;
             }
             let Some((path, _)) = shortest_path(&self.graph, s, g) else {
+                if self.rejoin(s, &mut rng, &mut repairs) {
+                    continue;
+                }
                 return Err(QueryError::NoPath {
                     reason: format!(
                         "start (node {}) and goal (node {}) lie in separate pieces of the graph \
@@ -563,22 +572,42 @@ impl ReachGraph {
                     ),
                 });
             };
+            // Two passes over the path's unchecked edges. First a coarse one (the first
+            // COARSE_STATES states of each motion in bisection order), which finds most
+            // colliding edges at a fraction of the cost; only when none collides, the full
+            // check, stopping at the first collision. Either way, replan after removals
+            // instead of finishing checks on edges the next path may not use.
+            let unchecked: Vec<(NodeIndex, NodeIndex)> = path
+                .windows(2)
+                .filter(|w| {
+                    self.graph
+                        .find_edge(w[0], w[1])
+                        .is_some_and(|e| !self.graph[e].checked)
+                })
+                .map(|w| (w[0], w[1]))
+                .collect();
             let mut lost: Vec<NodeIndex> = Vec::new();
-            for w in path.windows(2) {
-                let Some(e) = self.graph.find_edge(w[0], w[1]) else {
-                    continue;
-                };
-                if self.graph[e].checked {
-                    continue;
+            for &(a, b) in &unchecked {
+                if let Some(reason) = self.check_edge_up_to(a, b, Some(COARSE_STATES)) {
+                    repairs.edges_checked += 1;
+                    self.reject_edge(a, b, reason, &mut rng, &mut repairs);
+                    lost.extend([a, b]);
                 }
-                repairs.edges_checked += 1;
-                match self.check_edge(w[0], w[1]) {
-                    None => self.graph[e].checked = true,
-                    Some(reason) => {
-                        repairs.edges_removed += 1;
-                        self.remove_edge(e, reason);
-                        self.bridge_edge(w[0], w[1], &mut rng, &mut repairs);
-                        lost.extend([w[0], w[1]]);
+            }
+            if lost.is_empty() {
+                for &(a, b) in &unchecked {
+                    repairs.edges_checked += 1;
+                    match self.check_edge_up_to(a, b, None) {
+                        None => {
+                            if let Some(e) = self.graph.find_edge(a, b) {
+                                self.graph[e].checked = true;
+                            }
+                        }
+                        Some(reason) => {
+                            self.reject_edge(a, b, reason, &mut rng, &mut repairs);
+                            lost.extend([a, b]);
+                            break;
+                        }
                     }
                 }
             }
@@ -696,6 +725,17 @@ impl ReachGraph {
     /// Checks the straight motion between two configurations (yaw on the circle): `None` when
     /// free, otherwise what collides and where along the motion.
     pub fn check_motion(&mut self, qa: &[f64], qb: &[f64]) -> Option<String> {
+        self.check_motion_up_to(qa, qb, None)
+    }
+
+    /// [`Self::check_motion`] that stops after `limit` interior states (in bisection order) when
+    /// a limit is given: a coarse check that can only prove a collision, never freedom.
+    fn check_motion_up_to(
+        &mut self,
+        qa: &[f64],
+        qb: &[f64],
+        limit: Option<usize>,
+    ) -> Option<String> {
         let model = self.ws.model();
         let p = self.ws.params();
         let mut diff = vec![0.0; qa.len()];
@@ -711,10 +751,15 @@ impl ReachGraph {
         // motion is usually found after a few states instead of after half of them.
         let mut q = qa.to_vec();
         let mut intervals = std::collections::VecDeque::from([(0usize, segments)]);
+        let mut visited = 0usize;
         while let Some((lo, hi)) = intervals.pop_front() {
             if hi - lo < 2 {
                 continue;
             }
+            if limit.is_some_and(|l| visited >= l) {
+                return None;
+            }
+            visited += 1;
             let mid = (lo + hi) / 2;
             intervals.push_back((lo, mid));
             intervals.push_back((mid, hi));
@@ -797,9 +842,37 @@ impl ReachGraph {
     }
 
     fn check_edge(&mut self, a: NodeIndex, b: NodeIndex) -> Option<String> {
-        self.counters.edges_checked += 1;
+        self.check_edge_up_to(a, b, None)
+    }
+
+    fn check_edge_up_to(
+        &mut self,
+        a: NodeIndex,
+        b: NodeIndex,
+        limit: Option<usize>,
+    ) -> Option<String> {
         let (qa, qb) = (self.graph[a].q.clone(), self.graph[b].q.clone());
-        self.check_motion(&qa, &qb)
+        let out = self.check_motion_up_to(&qa, &qb, limit);
+        if limit.is_none() || out.is_some() {
+            self.counters.edges_checked += 1;
+        }
+        out
+    }
+
+    /// Removes the colliding path edge `a - b` (after trying a detour around it).
+    fn reject_edge(
+        &mut self,
+        a: NodeIndex,
+        b: NodeIndex,
+        reason: String,
+        rng: &mut SmallRng,
+        repairs: &mut Repairs,
+    ) {
+        if let Some(e) = self.graph.find_edge(a, b) {
+            repairs.edges_removed += 1;
+            self.remove_edge(e, reason);
+            self.bridge_edge(a, b, rng, repairs);
+        }
     }
 
     /// Nearest nodes to `x` (excluding `except`), up to `n`, sorted by Eq. 3 cost from `node`.
@@ -956,6 +1029,56 @@ impl ReachGraph {
             repairs.nodes_enhanced += 1;
             return;
         }
+    }
+
+    /// Removals split the graph and `s` lies in one piece: joins that piece to the rest with a
+    /// collision-free edge between the closest cross pairs (by end-effector distance, the
+    /// `REJOIN_PAIRS` closest), or failing that a detour around one of them. Returns whether it
+    /// joined them. This keeps the paper's promise of one connected graph when removals cut a
+    /// whole cluster off, not just a single node.
+    fn rejoin(&mut self, s: NodeIndex, rng: &mut SmallRng, repairs: &mut Repairs) -> bool {
+        let mut piece: HashSet<NodeIndex> = HashSet::new();
+        let mut stack = vec![s];
+        while let Some(n) = stack.pop() {
+            if piece.insert(n) {
+                stack.extend(self.graph.neighbors(n));
+            }
+        }
+        let rest = self.graph.node_count() - piece.len();
+        if rest == 0 {
+            return false;
+        }
+        let inside_is_small = piece.len() <= rest;
+        let mut pairs: Vec<(f64, NodeIndex, NodeIndex)> = Vec::new();
+        for a in self.graph.node_indices() {
+            if piece.contains(&a) != inside_is_small {
+                continue;
+            }
+            let pa = self.graph[a].point();
+            for b in self.graph.node_indices() {
+                if piece.contains(&b) == piece.contains(&a) {
+                    continue;
+                }
+                pairs.push(((self.graph[b].point() - pa).norm_squared(), a, b));
+            }
+        }
+        pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+        pairs.truncate(REJOIN_PAIRS);
+        for &(_, a, b) in &pairs {
+            repairs.edges_checked += 1;
+            if self.check_edge(a, b).is_none() {
+                self.add_edge(a, b, true);
+                return true;
+            }
+        }
+        let before = self.graph.edge_count();
+        for &(_, a, b) in pairs.iter().take(3) {
+            self.bridge_edge(a, b, rng, repairs);
+            if self.graph.edge_count() > before {
+                return true;
+            }
+        }
+        false
     }
 
     /// A node that lost every edge: reconnect it, else bridge to it with an enhanced sample,

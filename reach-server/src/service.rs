@@ -310,14 +310,8 @@ impl ReachService {
             // Answer at once during a build (the graph's lock is held by it).
             return Ok(proto::Workspace::describe(ws, false, 0, 0));
         }
-        let engine = Arc::clone(&self.engine);
-        let stats = blocking("GetWorkspace", move || engine.stats()).await?;
-        Ok(proto::Workspace::describe(
-            ws,
-            true,
-            stats.nodes,
-            stats.edges,
-        ))
+        let (nodes, edges) = self.engine.graph_size();
+        Ok(proto::Workspace::describe(ws, true, nodes, edges))
     }
 
     async fn query_path_inner(
@@ -333,6 +327,15 @@ impl ReachService {
             return Err(Status::deadline_exceeded(
                 "deadline exceeded before the query started",
             ));
+        }
+        // A library hit is a few microseconds: answer it here. A miss needs the graph (IK and
+        // collision checks, milliseconds) and goes to the blocking pool.
+        if let Some(hit) = self
+            .engine
+            .lookup(&start, &goal)
+            .map_err(|e| engine_status(&e))?
+        {
+            return Ok(hit.into());
         }
         let engine = Arc::clone(&self.engine);
         let result = blocking("QueryPath", move || engine.query_path(&start, &goal))
