@@ -29,6 +29,29 @@ enum Command {
     /// Robot models: inspect a description, solve inverse kinematics.
     #[command(subcommand)]
     Robot(RobotCommand),
+    /// Plan a scenario end to end and write plan.json and plan.svg.
+    Plan(PlanArgs),
+}
+
+#[derive(Debug, Args)]
+struct PlanArgs {
+    /// Scenario file (a scene with `robot`, `[task]`, optional `[randomise]` and `[graph]`).
+    scenario: PathBuf,
+    /// Seed of the scenario's randomisation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Heuristic: `rlgp` (reachability graph) or `baseline` (straight-line distance).
+    #[arg(long, default_value = "rlgp", value_parser = ["rlgp", "baseline"])]
+    mode: String,
+    /// A running reach-server (e.g. http://127.0.0.1:50051); default: the graph in-process.
+    #[arg(long)]
+    server: Option<String>,
+    /// Solution-library directory for the in-process graph (default: in memory).
+    #[arg(long)]
+    db: Option<PathBuf>,
+    /// Output folder for plan.json and plan.svg (created if missing).
+    #[arg(long, default_value = "plan-out")]
+    out: PathBuf,
 }
 
 #[derive(Debug, Subcommand)]
@@ -208,6 +231,117 @@ fn ik(args: &IkArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
+    use std::sync::Arc;
+
+    use anyhow::Context;
+    use lgp::oracle::{Grpc, InProcess, ReachOracle};
+    use lgp::plan::{PlanOptions, plan};
+    use lgp::search::Mode;
+    use lgp::task::Task;
+    use reach_server::Engine;
+    use reach_server::store::{MemoryStore, SledStore, Store};
+
+    let t0 = std::time::Instant::now();
+    let task = Task::load(&a.scenario, a.seed)?;
+    let mode = if a.mode == "baseline" {
+        Mode::Baseline
+    } else {
+        Mode::Rlgp
+    };
+    eprintln!(
+        "scenario {} (seed {}): {} objects, goal {}",
+        task.name,
+        a.seed,
+        task.scene.objects.len(),
+        task.problem.goal.positive.len()
+    );
+    let oracle: Box<dyn ReachOracle> = match &a.server {
+        Some(url) => Box::new(Grpc::connect(url, Some(task.workspace.signature()))?),
+        None => {
+            let store: Arc<dyn Store> = match &a.db {
+                Some(dir) => Arc::new(SledStore::open(dir)?),
+                None => Arc::new(MemoryStore::new()),
+            };
+            let engine = Engine::open(Arc::clone(&task.workspace), store)?;
+            let built = std::time::Instant::now();
+            let report = engine.build(&mut |_| {})?;
+            if report.samples > 0 {
+                eprintln!(
+                    "reachability graph: {} nodes, {} edges, built in {:.0} ms",
+                    report.nodes,
+                    report.edges,
+                    built.elapsed().as_secs_f64() * 1e3
+                );
+            }
+            Box::new(InProcess::new(Arc::new(engine)))
+        }
+    };
+    let options = PlanOptions {
+        mode,
+        ..PlanOptions::default()
+    };
+    let result = plan(&task, Some(oracle.as_ref()), &options);
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("cannot create the output folder {}", a.out.display()))?;
+    let json_path = a.out.join("plan.json");
+    let mut doc = serde_json::to_value(&result)?;
+    if let Some(traj) = &result.trajectory
+        && let Some(obj) = doc.as_object_mut()
+    {
+        obj.insert("trajectory".to_string(), serde_json::to_value(traj)?);
+    }
+    std::fs::write(&json_path, serde_json::to_string_pretty(&doc)?)
+        .with_context(|| format!("cannot write {}", json_path.display()))?;
+    let svg_path = a.out.join("plan.svg");
+    let empty = lgp::trajectory::Trajectory {
+        joint_names: task.workspace.model().joint_names().to_vec(),
+        points: vec![lgp::plan::start_configuration(&task)],
+        phase_starts: vec![0],
+    };
+    let traj = result.trajectory.as_ref().unwrap_or(&empty);
+    let title = format!(
+        "{} seed {} ({}): {}",
+        task.name,
+        a.seed,
+        mode.as_str(),
+        if result.success { "verified" } else { "failed" }
+    );
+    lgp::svg::write_plan_svg(&svg_path, &task.scene, traj, result.report.as_ref(), &title)
+        .with_context(|| format!("cannot write {}", svg_path.display()))?;
+    let actions: Vec<String> = result
+        .actions
+        .iter()
+        .map(|x| format!("{}({})", x.name, x.args.join(", ")))
+        .collect();
+    if result.success {
+        println!(
+            "plan verified: {} actions: {}",
+            actions.len(),
+            actions.join(", ")
+        );
+    } else if let Some(f) = &result.failure {
+        println!(
+            "no verified plan: {} level{}: {}",
+            f.level,
+            f.action_index
+                .map_or_else(String::new, |i| format!(", action {i}")),
+            f.reason
+        );
+    }
+    println!(
+        "planning time {:.3} s (total {:.3} s), base path {:.2} m, {} steps, {} heuristic queries ({} from the library)",
+        result.metrics.planning_time_s,
+        t0.elapsed().as_secs_f64(),
+        result.metrics.path_length_m,
+        result.metrics.steps,
+        result.metrics.heuristic_queries,
+        result.metrics.library_hits
+    );
+    println!("wrote {} and {}", json_path.display(), svg_path.display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
@@ -220,6 +354,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Robot(RobotCommand::Inspect(a)) => inspect(a),
         Command::Robot(RobotCommand::Ik(a)) => ik(a),
+        Command::Plan(a) => plan_command(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

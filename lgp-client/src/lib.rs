@@ -1,0 +1,13 @@
+//! The R-LGP planner: logic-geometric programming in three levels (symbolic search guided by
+//! reachability costs, keyframe optimisation, full-path optimisation), with an independent
+//! verifier and plan output.
+
+pub mod optim;
+pub mod oracle;
+pub mod pddl;
+pub mod plan;
+pub mod search;
+pub mod svg;
+pub mod task;
+pub mod trajectory;
+pub mod verify;

@@ -1,0 +1,615 @@
+//! Collision constraints for the optimisers: the world of a phase (static world plus placed
+//! bodies), signed-distance rows with analytic Jacobians, the carried object as a bounding
+//! sphere, and the dense segment check.
+
+use nalgebra::{Matrix3xX, Point3, Vector3};
+use robots::collision::{self, CollisionWorld, Proximity, ProximityOther};
+use robots::{FkState, JointKind, RobotModel};
+
+use super::sqp::Rows;
+use crate::trajectory::PhaseGeometry;
+
+/// The carried object, modelled as its bounding sphere rigidly attached to the end effector.
+#[derive(Debug, Clone)]
+pub(crate) struct Carried {
+    /// Object name.
+    pub(crate) name: String,
+    /// Sphere centre in the frame the end-effector link is attached to.
+    centre_in_frame: Point3<f64>,
+    /// Sphere radius (half the diagonal of the object's bounding box).
+    pub(crate) radius: f64,
+    /// One single-body world per body of the phase world (same order), for point distances.
+    bodies: Vec<CollisionWorld>,
+}
+
+/// The geometry one configuration is checked against.
+#[derive(Debug, Clone)]
+pub(crate) struct PhaseScene {
+    /// Static world plus the placed bodies.
+    pub(crate) world: CollisionWorld,
+    /// The carried object, if any.
+    pub(crate) carried: Option<Carried>,
+}
+
+impl PhaseScene {
+    /// Builds the scene of a phase; `Err` names an invalid placed body or attachment.
+    pub(crate) fn new(
+        world: &CollisionWorld,
+        geometry: &PhaseGeometry,
+        model: &RobotModel,
+    ) -> Result<PhaseScene, String> {
+        let mut w = world.clone();
+        for p in &geometry.placed {
+            w.add(&p.name, p.shape.clone(), p.world_from_body)?;
+        }
+        let carried = match &geometry.attached {
+            None => None,
+            Some(a) => {
+                a.shape
+                    .validate()
+                    .map_err(|m| format!("attached object '{}': {m}", a.object))?;
+                let (centre, half) = a.shape.local_aabb();
+                let mut bodies = Vec::with_capacity(w.len());
+                for b in w.bodies() {
+                    let mut single = CollisionWorld::new();
+                    single.add(&b.name, b.shape.clone(), b.world_from_body)?;
+                    bodies.push(single);
+                }
+                let frame_from_ee = model
+                    .link_index(model.ee_link_name())
+                    .map(|l| model.links()[l].frame_from_link)
+                    .unwrap_or_else(nalgebra::Isometry3::identity);
+                Some(Carried {
+                    name: a.object.clone(),
+                    centre_in_frame: frame_from_ee * (a.ee_from_object * centre),
+                    radius: half.norm(),
+                    bodies,
+                })
+            }
+        };
+        Ok(PhaseScene { world: w, carried })
+    }
+}
+
+/// A robot pair whose required distance is lowered: it already touches at a fixed end of the
+/// phase (fingers round an object just released, or on the support of one about to be picked).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Relaxed {
+    /// Robot link.
+    pub(crate) link: usize,
+    /// The other side.
+    pub(crate) other: ProximityOther,
+    /// Required signed distance.
+    pub(crate) required: f64,
+}
+
+/// What distance rows require: `margin` (lower for the pairs in `relax`); pairs closer than
+/// `margin + band` become rows.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Need<'r> {
+    /// Required signed distance, metres.
+    pub(crate) margin: f64,
+    /// Rows are made for pairs closer than `margin + band`.
+    pub(crate) band: f64,
+    /// Pairs with a lowered requirement.
+    pub(crate) relax: &'r [Relaxed],
+}
+
+/// The required distance of a pair: `margin`, or the lowest relaxed value listed for it.
+fn required_for(p: &Proximity, margin: f64, relax: &[Relaxed]) -> f64 {
+    relax
+        .iter()
+        .filter(|r| r.link == p.link && r.other == p.other)
+        .map(|r| r.required)
+        .fold(margin, f64::min)
+}
+
+/// The worst contact found at one configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Contact {
+    /// Signed distance (negative: penetration), metres.
+    pub(crate) distance: f64,
+    /// Required distance the contact falls short of.
+    pub(crate) required: f64,
+    /// "collision between a and b" or "self-collision between a and b".
+    pub(crate) pair: String,
+}
+
+impl Contact {
+    /// How far the contact falls short of its requirement (positive = violated).
+    pub(crate) fn deficit(&self) -> f64 {
+        self.required - self.distance
+    }
+}
+
+/// Scratch for collision queries and their Jacobians.
+#[derive(Debug, Clone)]
+pub(crate) struct Collider<'m> {
+    model: &'m RobotModel,
+    ee_frame: usize,
+    state: FkState,
+    pj: Matrix3xX<f64>,
+    pj2: Matrix3xX<f64>,
+    prox: Vec<Proximity>,
+    grad: Vec<f64>,
+}
+
+impl<'m> Collider<'m> {
+    /// Scratch for `model`.
+    pub(crate) fn new(model: &'m RobotModel) -> Collider<'m> {
+        let n = model.dof();
+        let ee = model
+            .link_index(model.ee_link_name())
+            .map_or(0, |l| model.link_frame(l));
+        Collider {
+            model,
+            ee_frame: ee,
+            state: FkState::new(model),
+            pj: Matrix3xX::zeros(n),
+            pj2: Matrix3xX::zeros(n),
+            prox: Vec::new(),
+            grad: vec![0.0; n],
+        }
+    }
+
+    /// The model.
+    pub(crate) fn model(&self) -> &'m RobotModel {
+        self.model
+    }
+
+    /// FK scratch, updated to `q`.
+    pub(crate) fn state_at(&mut self, q: &[f64]) -> &mut FkState {
+        self.state.update(self.model, q);
+        &mut self.state
+    }
+
+    /// Appends one row `dist + grad . dq >= required` for every robot pair (world and self)
+    /// closer than `margin + band` at `q` (`required` is `margin`, or lower for pairs in
+    /// `relax`). The step of `q` is `dq = sum_b w_b d[col0_b..col0_b + dof]`
+    /// over `blocks = [(col0_b, w_b)]` (one block for a variable point; two for a state
+    /// interpolated between two variable points).
+    pub(crate) fn robot_rows(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        blocks: &[(usize, f64)],
+        need: Need<'_>,
+        rows: &mut Rows,
+    ) {
+        let Need {
+            margin,
+            band,
+            relax,
+        } = need;
+        let model = self.model;
+        let n = model.dof();
+        self.state.update(model, q);
+        collision::proximities(
+            model,
+            &mut self.state,
+            &scene.world,
+            margin + band,
+            &mut self.prox,
+        );
+        for p in &self.prox {
+            // d(distance)/dq = -n^T J_robot (+ n^T J_other for self pairs).
+            self.state
+                .point_jacobian(model, p.frame, &p.point_robot, &mut self.pj);
+            let other = match p.other {
+                ProximityOther::Robot { frame, .. } => {
+                    self.state
+                        .point_jacobian(model, frame, &p.point_other, &mut self.pj2);
+                    true
+                }
+                ProximityOther::World(_) => false,
+            };
+            for c in 0..n {
+                let mut g = -(p.normal.x * self.pj[(0, c)]
+                    + p.normal.y * self.pj[(1, c)]
+                    + p.normal.z * self.pj[(2, c)]);
+                if other {
+                    g += p.normal.x * self.pj2[(0, c)]
+                        + p.normal.y * self.pj2[(1, c)]
+                        + p.normal.z * self.pj2[(2, c)];
+                }
+                self.grad[c] = g;
+            }
+            // -g . dq <= dist - required
+            let required = required_for(p, margin, relax);
+            push_blocks(rows, &self.grad, blocks, p.distance - required);
+        }
+    }
+
+    /// World centre of the carried sphere at the state's configuration (call after `update`).
+    fn sphere_centre(&self, carried: &Carried) -> Point3<f64> {
+        self.state.frame(self.ee_frame) * carried.centre_in_frame
+    }
+
+    /// Signed clearance of the carried sphere to every body of the phase world at `q`.
+    pub(crate) fn object_clearances(&mut self, scene: &PhaseScene, q: &[f64], out: &mut Vec<f64>) {
+        out.clear();
+        let Some(carried) = &scene.carried else {
+            return;
+        };
+        self.state.update(self.model, q);
+        let c = self.sphere_centre(carried);
+        for body in &carried.bodies {
+            out.push(point_distance(body, &c) - carried.radius);
+        }
+    }
+
+    /// Appends rows `clearance_j + grad . dq >= bound_j` for the carried sphere against every
+    /// body `j` whose clearance is below `bound_j + band` (`blocks` as for
+    /// [`Collider::robot_rows`]).
+    pub(crate) fn object_rows(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        blocks: &[(usize, f64)],
+        bounds: &[f64],
+        band: f64,
+        rows: &mut Rows,
+    ) {
+        let Some(carried) = &scene.carried else {
+            return;
+        };
+        let model = self.model;
+        let n = model.dof();
+        self.state.update(model, q);
+        let c = self.sphere_centre(carried);
+        let mut jac_ready = false;
+        for (body, &bound) in carried.bodies.iter().zip(bounds) {
+            let clearance = point_distance(body, &c) - carried.radius;
+            if clearance >= bound + band {
+                continue;
+            }
+            if !jac_ready {
+                self.state
+                    .point_jacobian(model, self.ee_frame, &c, &mut self.pj);
+                jac_ready = true;
+            }
+            // Gradient of the point distance by central differences (the distance is only
+            // available as a value); analytic chain rule through the point Jacobian.
+            let h = 1e-6;
+            let mut g = Vector3::zeros();
+            for k in 0..3 {
+                let mut cp = c;
+                let mut cm = c;
+                cp[k] += h;
+                cm[k] -= h;
+                g[k] = (point_distance(body, &cp) - point_distance(body, &cm)) / (2.0 * h);
+            }
+            for col in 0..n {
+                self.grad[col] =
+                    g.x * self.pj[(0, col)] + g.y * self.pj[(1, col)] + g.z * self.pj[(2, col)];
+            }
+            push_blocks(rows, &self.grad, blocks, clearance - bound);
+        }
+    }
+
+    /// The robot pair below `within` at `q` that falls shortest of its requirement (`margin`,
+    /// or its relaxed value), named; `None` when no pair is that close.
+    pub(crate) fn worst_robot(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        within: f64,
+        margin: f64,
+        relax: &[Relaxed],
+    ) -> Option<Contact> {
+        let model = self.model;
+        self.state.update(model, q);
+        collision::proximities(model, &mut self.state, &scene.world, within, &mut self.prox);
+        let (worst, required) = self
+            .prox
+            .iter()
+            .map(|p| (p, required_for(p, margin, relax)))
+            .max_by(|a, b| (a.1 - a.0.distance).total_cmp(&(b.1 - b.0.distance)))?;
+        Some(Contact {
+            distance: worst.distance,
+            required,
+            pair: name_pair(model, &scene.world, worst),
+        })
+    }
+
+    /// Whether the robot collides (world or self) at `q`, named with its depth when it does.
+    /// Pairs in `relax` may penetrate down to `min(0, required) - slack`.
+    pub(crate) fn robot_collision(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        relax: &[Relaxed],
+        slack: f64,
+    ) -> Option<Contact> {
+        let model = self.model;
+        self.state.update(model, q);
+        if !collision::in_collision(model, &mut self.state, &scene.world) {
+            return None;
+        }
+        let bounds: Vec<Relaxed> = relax
+            .iter()
+            .map(|r| Relaxed {
+                required: r.required.min(0.0) - slack,
+                ..*r
+            })
+            .collect();
+        if let Some(c) = self.worst_robot(scene, q, 1e-9, 0.0, &bounds) {
+            return (c.deficit() > 0.0).then_some(c);
+        }
+        self.state.update(model, q);
+        let pair = collision::first_collision(model, &mut self.state, &scene.world)?;
+        Some(Contact {
+            distance: 0.0,
+            required: 0.0,
+            pair: pair.to_string(),
+        })
+    }
+
+    /// Every robot pair closer than `margin` at `q`, with its smallest distance.
+    pub(crate) fn contacts(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        margin: f64,
+    ) -> Vec<(usize, ProximityOther, f64)> {
+        let model = self.model;
+        self.state.update(model, q);
+        collision::proximities(model, &mut self.state, &scene.world, margin, &mut self.prox);
+        let mut out: Vec<(usize, ProximityOther, f64)> = Vec::new();
+        for p in &self.prox {
+            match out.iter_mut().find(|c| c.0 == p.link && c.1 == p.other) {
+                Some(c) => c.2 = c.2.min(p.distance),
+                None => out.push((p.link, p.other, p.distance)),
+            }
+        }
+        out
+    }
+
+    /// The carried-object body with the largest deficit against `bounds` at `q`.
+    pub(crate) fn worst_object(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        bounds: &[f64],
+        scratch: &mut Vec<f64>,
+    ) -> Option<Contact> {
+        let carried = scene.carried.as_ref()?;
+        self.object_clearances(scene, q, scratch);
+        let (j, d, b) = scratch
+            .iter()
+            .zip(bounds)
+            .enumerate()
+            .map(|(j, (d, b))| (j, *d, *b))
+            .max_by(|x, y| (x.2 - x.1).total_cmp(&(y.2 - y.1)))?;
+        Some(Contact {
+            distance: d,
+            required: b,
+            pair: format!(
+                "collision between carried {} and {}",
+                carried.name,
+                scene.world.bodies()[j].name
+            ),
+        })
+    }
+}
+
+/// Pushes `-grad . dq <= rhs` with `dq` spread over weighted column blocks.
+fn push_blocks(rows: &mut Rows, grad: &[f64], blocks: &[(usize, f64)], rhs: f64) {
+    rows.push(
+        blocks.iter().flat_map(|&(col0, w)| {
+            grad.iter()
+                .enumerate()
+                .map(move |(c, g)| (col0 + c, -w * g))
+        }),
+        rhs,
+    );
+}
+
+fn point_distance(world: &CollisionWorld, p: &Point3<f64>) -> f64 {
+    world.point_distance(p).map_or(f64::INFINITY, |(_, d)| d)
+}
+
+/// "collision between link and body" / "self-collision between link and link".
+fn name_pair(model: &RobotModel, world: &CollisionWorld, p: &Proximity) -> String {
+    let link = &model.links()[p.link].name;
+    match p.other {
+        ProximityOther::World(b) => format!(
+            "collision between {link} and {}",
+            world.bodies().get(b).map_or("?", |b| b.name.as_str())
+        ),
+        ProximityOther::Robot { link: l, .. } => {
+            format!(
+                "self-collision between {link} and {}",
+                model.links()[l].name
+            )
+        }
+    }
+}
+
+/// Number of pieces a straight joint-space segment is cut into so that no piece moves the base
+/// more than `linear` in xy, a prismatic joint more than `linear`, or an angle more than
+/// `angular` (yaw on the circle, which `diff` already holds).
+pub(crate) fn pieces(model: &RobotModel, diff: &[f64], linear: f64, angular: f64) -> usize {
+    let mut worst: f64 = diff[0].hypot(diff[1]) / linear;
+    for (d, l) in diff.iter().zip(model.limits()).skip(2) {
+        let res = if l.kind == JointKind::Linear {
+            linear
+        } else {
+            angular
+        };
+        worst = worst.max(d.abs() / res);
+    }
+    (worst.ceil() as usize).max(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajectory::{Attachment, PlacedBody};
+    use nalgebra::Isometry3;
+    use robots::{LoadOptions, Shape};
+
+    fn pr2() -> RobotModel {
+        RobotModel::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/pr2"),
+            &LoadOptions::default(),
+        )
+        .expect("PR2 loads")
+    }
+
+    fn table_world() -> CollisionWorld {
+        let mut w = CollisionWorld::new();
+        w.add(
+            "table",
+            Shape::Box {
+                half_extents: Vector3::new(0.4, 0.4, 0.05),
+            },
+            Isometry3::translation(1.5, 0.0, 0.6),
+        )
+        .expect("valid");
+        w
+    }
+
+    /// A configuration with the arm reaching down over the table edge.
+    fn reaching(m: &RobotModel) -> Vec<f64> {
+        let mut q = m.rest().to_vec();
+        q[0] = 0.75;
+        q[1] = 0.1;
+        q[2] = 0.2;
+        q[3] = 0.05;
+        q[5] = 0.7;
+        q
+    }
+
+    /// Robot distance rows: the analytic gradient matches central differences of the distance.
+    #[test]
+    fn distance_jacobian_matches_finite_differences() {
+        let m = pr2();
+        let scene = PhaseScene::new(
+            &table_world(),
+            &PhaseGeometry {
+                placed: vec![PlacedBody {
+                    name: "block".into(),
+                    shape: Shape::Box {
+                        half_extents: Vector3::new(0.025, 0.025, 0.05),
+                    },
+                    world_from_body: Isometry3::translation(1.2, -0.2, 0.7),
+                }],
+                attached: None,
+            },
+            &m,
+        )
+        .expect("valid");
+        let q = reaching(&m);
+        let n = m.dof();
+        let mut c = Collider::new(&m);
+        let mut rows = Rows::default();
+        let need = Need {
+            margin: 0.0,
+            band: 0.3,
+            relax: &[],
+        };
+        c.robot_rows(&scene, &q, &[(0, 1.0)], need, &mut rows);
+        let pairs: Vec<(usize, ProximityOther, f64)> = c
+            .prox
+            .iter()
+            .map(|p| (p.link, p.other, p.distance))
+            .collect();
+        assert!(rows.len() >= 3, "some pairs within 0.3 m: {}", rows.len());
+        // Larger than machine precision needs: GJK distances carry ~1e-9 of noise.
+        let h = 1e-4;
+        let mut checked = 0;
+        for (r, &(link, other, d0)) in pairs.iter().enumerate() {
+            // Only pairs that are unique for their link (one geometry per link and body).
+            if pairs.iter().filter(|p| p.0 == link && p.1 == other).count() != 1 {
+                continue;
+            }
+            let (idx, val) = rows.row(r);
+            assert!((rows.rhs(r) - d0).abs() < 1e-12);
+            for j in 0..n {
+                let mut qp = q.clone();
+                let mut qm = q.clone();
+                qp[j] += h;
+                qm[j] -= h;
+                let find = |c: &mut Collider<'_>, q: &[f64]| {
+                    c.contacts(&scene, q, 0.5)
+                        .into_iter()
+                        .find(|p| p.0 == link && p.1 == other)
+                        .map(|p| p.2)
+                        .expect("pair still near")
+                };
+                let fd = (find(&mut c, &qp) - find(&mut c, &qm)) / (2.0 * h);
+                let analytic = idx
+                    .iter()
+                    .zip(val)
+                    .find(|(i, _)| **i == j)
+                    .map_or(0.0, |(_, v)| -v);
+                // GJK witness points and normals on curved shapes (cylinders) are exact to a
+                // tolerance only, which moves the gradient a little; robot-robot pairs (curved
+                // shapes close together) get a looser bound than robot-box pairs.
+                let tol = match other {
+                    ProximityOther::World(_) => 2e-3 + 2e-2 * fd.abs(),
+                    ProximityOther::Robot { .. } => 5e-3 + 5e-2 * fd.abs(),
+                };
+                assert!(
+                    (fd - analytic).abs() < tol,
+                    "pair {} / {other:?}, joint {j}: fd {fd} analytic {analytic}",
+                    m.links()[link].name
+                );
+            }
+            checked += 1;
+        }
+        assert!(checked >= 3, "checked {checked} pairs");
+    }
+
+    /// Carried sphere rows: the gradient matches central differences of the clearance.
+    #[test]
+    fn carried_sphere_jacobian_matches_finite_differences() {
+        let m = pr2();
+        let scene = PhaseScene::new(
+            &table_world(),
+            &PhaseGeometry {
+                placed: Vec::new(),
+                attached: Some(Attachment {
+                    object: "block".into(),
+                    shape: Shape::Box {
+                        half_extents: Vector3::new(0.025, 0.025, 0.05),
+                    },
+                    ee_from_object: Isometry3::translation(0.02, 0.0, -0.01),
+                }),
+            },
+            &m,
+        )
+        .expect("valid");
+        let q = reaching(&m);
+        let mut c = Collider::new(&m);
+        let mut rows = Rows::default();
+        c.object_rows(&scene, &q, &[(0, 1.0)], &[0.0], 10.0, &mut rows);
+        assert_eq!(rows.len(), 1);
+        let mut base = Vec::new();
+        c.object_clearances(&scene, &q, &mut base);
+        assert!((rows.rhs(0) - base[0]).abs() < 1e-12);
+        let (idx, val) = rows.row(0);
+        let h = 1e-6;
+        let mut out = Vec::new();
+        for j in 0..m.dof() {
+            let mut qp = q.clone();
+            let mut qm = q.clone();
+            qp[j] += h;
+            qm[j] -= h;
+            c.object_clearances(&scene, &qp, &mut out);
+            let dp = out[0];
+            c.object_clearances(&scene, &qm, &mut out);
+            let fd = (dp - out[0]) / (2.0 * h);
+            let analytic = idx
+                .iter()
+                .zip(val)
+                .find(|(i, _)| **i == j)
+                .map_or(0.0, |(_, v)| -v);
+            assert!(
+                (fd - analytic).abs() < 1e-4,
+                "joint {j}: fd {fd} analytic {analytic}"
+            );
+        }
+    }
+}

@@ -1,0 +1,400 @@
+//! Level 2: joint optimisation of all switch keyframes.
+
+use nalgebra::{Matrix3xX, Vector3};
+use robots::{FkState, RobotModel};
+
+use super::collide::{Collider, Need, PhaseScene};
+use super::sqp::{self, Nlp, QuadCost, Rows};
+use super::{
+    KeyframeProblem, KeyframeSolution, KeyframeSpec, OptimFailure, OptimOptions, check_options,
+    check_q, trust_scale, unwrap_yaw, weights,
+};
+
+/// Optimises every keyframe of `problem` jointly (see the [module docs](super)).
+///
+/// Variables: the `K` keyframe configurations (the start is fixed). The initial guesses are the
+/// warm start (clamped into the joint limits, yaw unwrapped along the sequence).
+///
+/// # Errors
+/// [`OptimFailure::Keyframe`] with the first keyframe (0-based) whose end-effector target,
+/// approach axis or clearance is still violated after the SQP; [`OptimFailure::Invalid`] for
+/// malformed input.
+pub fn optimise_keyframes(
+    problem: &KeyframeProblem<'_>,
+    options: &OptimOptions,
+) -> Result<KeyframeSolution, OptimFailure> {
+    check_options(options)?;
+    let model = problem.model;
+    let n = model.dof();
+    check_q(model, &problem.start, "start configuration")?;
+    let mut scenes = Vec::with_capacity(problem.keyframes.len());
+    for (k, kf) in problem.keyframes.iter().enumerate() {
+        check_keyframe(model, kf, k)?;
+        scenes.push(
+            PhaseScene::new(problem.world, &kf.geometry, model)
+                .map_err(|m| OptimFailure::Invalid(format!("keyframe {k}: {m}")))?,
+        );
+    }
+    let kfs = &problem.keyframes;
+    if kfs.is_empty() {
+        return Ok(KeyframeSolution {
+            configurations: Vec::new(),
+            cost: 0.0,
+            errors: Vec::new(),
+            clearances: Vec::new(),
+            iterations: 0,
+        });
+    }
+    // Warm start: clamped guesses, yaw unwrapped along the sequence.
+    let mut x0 = Vec::with_capacity(kfs.len() * n);
+    let mut prev_yaw = problem.start[2];
+    for kf in kfs {
+        let clamped: Vec<f64> = kf
+            .initial
+            .iter()
+            .zip(model.limits())
+            .map(|(v, l)| l.clamp(*v))
+            .collect();
+        let q = unwrap_yaw(&clamped, prev_yaw);
+        prev_yaw = q[2];
+        x0.extend_from_slice(&q);
+    }
+    let mut nlp = KeyframeNlp::new(problem, &scenes, options);
+    let result = sqp::solve(&mut nlp, &x0, options);
+    let mut configurations: Vec<Vec<f64>> = result.x.chunks(n).map(<[f64]>::to_vec).collect();
+    for q in &mut configurations {
+        q[2] = robots::model::wrap_angle(q[2]);
+    }
+    // Final check, keyframe by keyframe.
+    let mut collider = Collider::new(model);
+    let mut errors = Vec::with_capacity(kfs.len());
+    let mut clearances = Vec::with_capacity(kfs.len());
+    for (k, ((kf, scene), q)) in kfs.iter().zip(&scenes).zip(&configurations).enumerate() {
+        let fail = |reason: String| OptimFailure::Keyframe {
+            keyframe: k,
+            reason,
+        };
+        let state = collider.state_at(q);
+        let p = state.ee_position(model);
+        let error = (p - kf.target).norm();
+        if error > kf.tolerance {
+            return Err(fail(format!(
+                "end effector stays {error:.3} m from its target (out of reach{})",
+                limits_note(model, q)
+            )));
+        }
+        if let Some(a) = kf.approach {
+            let u = state.ee_pose(model).rotation * a.ee_axis.into_inner();
+            let angle = u.dot(&a.world_axis).clamp(-1.0, 1.0).acos();
+            if angle > a.tolerance + 1e-9 {
+                return Err(fail(format!(
+                    "end-effector axis stays {:.1} degrees from the approach direction \
+                     (tolerance {:.1})",
+                    angle.to_degrees(),
+                    a.tolerance.to_degrees()
+                )));
+            }
+        }
+        if let Some((name, v, l)) = model.limit_violations(q).into_iter().next() {
+            return Err(fail(format!(
+                "joint {name} = {v:.4} outside its limits [{:.4}, {:.4}]",
+                l.lower, l.upper
+            )));
+        }
+        if let Some(c) = collider.robot_collision(scene, q, &[], 0.0) {
+            return Err(fail(format!("{} ({:.3} m)", c.pair, c.distance)));
+        }
+        let within = options.margin + options.band;
+        let worst = collider.worst_robot(scene, q, within, options.margin, &[]);
+        if let Some(c) = &worst
+            && c.distance < options.margin - options.clearance_tolerance
+        {
+            return Err(fail(format!(
+                "{} ({:.3} m, below the margin of {:.3} m)",
+                c.pair, c.distance, options.margin
+            )));
+        }
+        errors.push(error);
+        clearances.push(worst.map_or(within, |c| c.distance));
+    }
+    let cost = keyframe_cost(model, &problem.start, &configurations, options);
+    Ok(KeyframeSolution {
+        configurations,
+        cost,
+        errors,
+        clearances,
+        iterations: result.iterations,
+    })
+}
+
+fn check_keyframe(model: &RobotModel, kf: &KeyframeSpec, k: usize) -> Result<(), OptimFailure> {
+    check_q(model, &kf.initial, &format!("keyframe {k} initial guess"))?;
+    if !kf.target.coords.iter().all(|v| v.is_finite()) {
+        return Err(OptimFailure::Invalid(format!(
+            "keyframe {k}: target {:?} is not finite",
+            kf.target
+        )));
+    }
+    if !(kf.tolerance.is_finite() && kf.tolerance > 0.0) {
+        return Err(OptimFailure::Invalid(format!(
+            "keyframe {k}: tolerance must be positive, got {}",
+            kf.tolerance
+        )));
+    }
+    if let Some(a) = kf.approach
+        && !(a.tolerance.is_finite() && a.tolerance > 0.0)
+    {
+        return Err(OptimFailure::Invalid(format!(
+            "keyframe {k}: approach tolerance must be positive, got {}",
+            a.tolerance
+        )));
+    }
+    Ok(())
+}
+
+/// " ; at a joint limit: a, b" for the chain joints sitting on a limit, or "".
+fn limits_note(model: &RobotModel, q: &[f64]) -> String {
+    let at: Vec<&str> = q
+        .iter()
+        .zip(model.limits())
+        .zip(model.joint_names())
+        .skip(3)
+        .filter(|((v, l), _)| (**v - l.lower).abs() < 1e-6 || (**v - l.upper).abs() < 1e-6)
+        .map(|(_, n)| n.as_str())
+        .collect();
+    if at.is_empty() {
+        String::new()
+    } else {
+        format!("; at a joint limit: {}", at.join(", "))
+    }
+}
+
+/// Travel (on the circle) plus posture cost of a keyframe sequence.
+fn keyframe_cost(
+    model: &RobotModel,
+    start: &[f64],
+    configurations: &[Vec<f64>],
+    options: &OptimOptions,
+) -> f64 {
+    let w = weights(model, options);
+    let rest = model.rest();
+    let mut diff = vec![0.0; model.dof()];
+    let mut cost = 0.0;
+    let mut prev = start;
+    for q in configurations {
+        model.difference(prev, q, &mut diff);
+        cost += diff.iter().zip(&w).map(|(d, w)| w * d * d).sum::<f64>();
+        cost +=
+            options.posture_weight * (3..q.len()).map(|i| (q[i] - rest[i]).powi(2)).sum::<f64>();
+        prev = q;
+    }
+    cost
+}
+
+/// The keyframe NLP: variables `[q_1; ...; q_K]`.
+struct KeyframeNlp<'a> {
+    keyframes: &'a [KeyframeSpec],
+    scenes: &'a [PhaseScene],
+    model: &'a RobotModel,
+    collider: Collider<'a>,
+    state: FkState,
+    jac: Matrix3xX<f64>,
+    rjac: Matrix3xX<f64>,
+    cost: QuadCost,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    scale: Vec<f64>,
+    margin: f64,
+    band: f64,
+}
+
+impl<'a> KeyframeNlp<'a> {
+    fn new(
+        problem: &'a KeyframeProblem<'a>,
+        scenes: &'a [PhaseScene],
+        options: &OptimOptions,
+    ) -> KeyframeNlp<'a> {
+        let model = problem.model;
+        let n = model.dof();
+        let k_count = problem.keyframes.len();
+        let w = weights(model, options);
+        let rest = model.rest();
+        let mut cost = QuadCost::new(n * k_count);
+        for k in 0..k_count {
+            for j in 0..n {
+                if k == 0 {
+                    cost.add_square(&[(j, 1.0)], -problem.start[j], w[j]);
+                } else {
+                    cost.add_square(&[(k * n + j, 1.0), ((k - 1) * n + j, -1.0)], 0.0, w[j]);
+                }
+                if j >= 3 {
+                    cost.add_square(&[(k * n + j, 1.0)], -rest[j], options.posture_weight);
+                }
+            }
+        }
+        let lower: Vec<f64> = (0..k_count)
+            .flat_map(|_| model.limits().iter().map(|l| l.lower))
+            .collect();
+        let upper: Vec<f64> = (0..k_count)
+            .flat_map(|_| model.limits().iter().map(|l| l.upper))
+            .collect();
+        let one = trust_scale(model);
+        let scale = (0..k_count).flat_map(|_| one.iter().copied()).collect();
+        KeyframeNlp {
+            keyframes: &problem.keyframes,
+            scenes,
+            model,
+            collider: Collider::new(model),
+            state: FkState::new(model),
+            jac: Matrix3xX::zeros(n),
+            rjac: Matrix3xX::zeros(n),
+            cost,
+            lower,
+            upper,
+            scale,
+            margin: options.margin,
+            band: options.band,
+        }
+    }
+}
+
+impl Nlp for KeyframeNlp<'_> {
+    fn cost(&self) -> &QuadCost {
+        &self.cost
+    }
+    fn lower(&self) -> &[f64] {
+        &self.lower
+    }
+    fn upper(&self) -> &[f64] {
+        &self.upper
+    }
+    fn trust_scale(&self) -> &[f64] {
+        &self.scale
+    }
+
+    fn constraints(&mut self, x: &[f64], rows: &mut Rows) {
+        rows.clear();
+        let model = self.model;
+        let n = model.dof();
+        let need = Need {
+            margin: self.margin,
+            band: self.band,
+            relax: &[],
+        };
+        for (k, (kf, scene)) in self.keyframes.iter().zip(self.scenes).enumerate() {
+            let q = &x[k * n..(k + 1) * n];
+            let col0 = k * n;
+            self.state.update(model, q);
+            // End-effector position inside a box inscribed in the tolerance ball (90 %).
+            let e = self.state.ee_position(model) - kf.target;
+            self.state.ee_jacobian(model, &mut self.jac);
+            let tol = 0.9 * kf.tolerance / 3f64.sqrt();
+            for a in 0..3 {
+                let jac = &self.jac;
+                rows.push((0..n).map(|c| (col0 + c, jac[(a, c)])), tol - e[a]);
+                rows.push((0..n).map(|c| (col0 + c, -jac[(a, c)])), tol + e[a]);
+            }
+            if let Some(al) = kf.approach {
+                // The two components of u across w stay within sin(tol); u . w stays >= 0.
+                // d(e . u) = e . (omega x u) = (u x e) . omega, omega = J_rot dq.
+                let u = self.state.ee_pose(model).rotation * al.ee_axis.into_inner();
+                let w = al.world_axis.into_inner();
+                self.state.ee_rotation_jacobian(model, &mut self.rjac);
+                let helper = if w.x.abs() < 0.9 {
+                    Vector3::x()
+                } else {
+                    Vector3::y()
+                };
+                let e1 = w.cross(&helper).normalize();
+                let e2 = w.cross(&e1);
+                let s = (0.9 * al.tolerance).min(std::f64::consts::FRAC_PI_2).sin() / 2f64.sqrt();
+                let rjac = &self.rjac;
+                let grad = |v: Vector3<f64>| -> Vec<f64> {
+                    (0..n)
+                        .map(|c| v.x * rjac[(0, c)] + v.y * rjac[(1, c)] + v.z * rjac[(2, c)])
+                        .collect()
+                };
+                for axis in [e1, e2] {
+                    let val = axis.dot(&u);
+                    let g = grad(u.cross(&axis));
+                    rows.push(g.iter().enumerate().map(|(c, g)| (col0 + c, *g)), s - val);
+                    rows.push(g.iter().enumerate().map(|(c, g)| (col0 + c, -g)), s + val);
+                }
+                let g = grad(u.cross(&w));
+                rows.push(g.iter().enumerate().map(|(c, g)| (col0 + c, -g)), u.dot(&w));
+            }
+            self.collider
+                .robot_rows(scene, q, &[(col0, 1.0)], need, rows);
+        }
+    }
+
+    /// Gauss-Newton steps (damped least squares, two at most) that bring each keyframe's end
+    /// effector back into its tolerance box and its approach axis back into its cone, undoing
+    /// the curvature error of the linearised step.
+    fn correct(&mut self, x: &mut [f64]) {
+        let model = self.model;
+        let n = model.dof();
+        for (k, kf) in self.keyframes.iter().enumerate() {
+            let q = &mut x[k * n..(k + 1) * n];
+            for _ in 0..2 {
+                self.state.update(model, q);
+                let e = self.state.ee_position(model) - kf.target;
+                let tol = 0.8 * kf.tolerance / 3f64.sqrt();
+                // Residuals (the part outside the box) and their Jacobian rows.
+                let mut r: Vec<f64> = e.iter().map(|v| v.clamp(-tol, tol) - v).collect();
+                self.state.ee_jacobian(model, &mut self.jac);
+                let mut jrows: Vec<Vec<f64>> = (0..3)
+                    .map(|a| (0..n).map(|c| self.jac[(a, c)]).collect())
+                    .collect();
+                if let Some(al) = kf.approach {
+                    let u = self.state.ee_pose(model).rotation * al.ee_axis.into_inner();
+                    let w = al.world_axis.into_inner();
+                    self.state.ee_rotation_jacobian(model, &mut self.rjac);
+                    let helper = if w.x.abs() < 0.9 {
+                        Vector3::x()
+                    } else {
+                        Vector3::y()
+                    };
+                    let e1 = w.cross(&helper).normalize();
+                    let e2 = w.cross(&e1);
+                    let s =
+                        (0.8 * al.tolerance).min(std::f64::consts::FRAC_PI_2).sin() / 2f64.sqrt();
+                    for axis in [e1, e2] {
+                        let val = axis.dot(&u);
+                        let v = u.cross(&axis);
+                        r.push(val.clamp(-s, s) - val);
+                        let rjac = &self.rjac;
+                        jrows.push(
+                            (0..n)
+                                .map(|c| {
+                                    v.x * rjac[(0, c)] + v.y * rjac[(1, c)] + v.z * rjac[(2, c)]
+                                })
+                                .collect(),
+                        );
+                    }
+                }
+                let m = r.len();
+                if r.iter().all(|v| v.abs() < 1e-9) {
+                    break;
+                }
+                // dq = J^T (J J^T + lambda I)^-1 r
+                let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
+                for i in 0..m {
+                    for j in 0..m {
+                        a[(i, j)] = (0..n).map(|c| jrows[i][c] * jrows[j][c]).sum::<f64>();
+                    }
+                    a[(i, i)] += 1e-6;
+                }
+                let Some(ch) = a.cholesky() else {
+                    break;
+                };
+                let y = ch.solve(&nalgebra::DVector::from_row_slice(&r));
+                for (c, qc) in q.iter_mut().enumerate() {
+                    let dq: f64 = (0..m).map(|i| jrows[i][c] * y[i]).sum();
+                    let l = model.limits()[c];
+                    *qc = (*qc + dq).clamp(l.lower, l.upper);
+                }
+            }
+        }
+    }
+}

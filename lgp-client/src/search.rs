@@ -1,0 +1,401 @@
+//! Level 1 of LGP (the paper's Algorithm 1): best-first search over action sequences.
+//!
+//! A search node is a symbolic state plus where the end effector is and where each object rests.
+//! Its cost is the sum of the transition costs so far; a transition's cost is the cost of moving
+//! the end effector from the previous action's target to this action's target:
+//!
+//! - [`Mode::Rlgp`]: the reachability graph's path cost (`heuristicCost`), asked in one batch for
+//!   all successors of a node; an unreachable target prunes the successor (and its reason is kept
+//!   to explain a failure);
+//! - [`Mode::Baseline`]: the straight-line distance (the RHH-LGP-style heuristic).
+//!
+//! Nodes come out cheapest first; every node that satisfies the goal is a candidate for the
+//! geometric levels, in order, so an infeasible candidate is followed by the next cheapest one.
+//!
+//! Geometric meaning of the pick-and-place actions: `pick(o, s)` targets the object's centre;
+//! `place(o, s)` targets a free slot on `s` (on a tray, slots are spread along the tray's longer
+//! side; the object's centre at its half height above the top). To keep the branching small,
+//! `place(o, s)` is only considered when the goal asks for `(on o s)`.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashSet};
+
+use nalgebra::Point3;
+use robots::scene::NamedThing;
+use serde::{Deserialize, Serialize};
+
+use crate::oracle::{OracleError, ReachOracle};
+use crate::pddl::{self, Fact, GroundAction, State};
+use crate::task::Task;
+
+/// Which transition cost guides the search.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Mode {
+    /// Reachability costs from the graph (R-LGP).
+    Rlgp,
+    /// Straight-line end-effector distance (the baseline).
+    Baseline,
+}
+
+impl Mode {
+    /// Name as the CLI spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Rlgp => "rlgp",
+            Mode::Baseline => "baseline",
+        }
+    }
+}
+
+/// An action sequence that reaches the goal, with the end-effector target of each action.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// The actions, in order.
+    pub actions: Vec<GroundAction>,
+    /// End-effector target of each action.
+    pub targets: Vec<Point3<f64>>,
+    /// Sum of transition costs.
+    pub cost: f64,
+}
+
+/// Counters of a search.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SearchStats {
+    /// Nodes expanded.
+    pub expanded: usize,
+    /// Reachability pairs asked.
+    pub heuristic_queries: usize,
+    /// Of which answered from the solution library.
+    pub library_hits: usize,
+    /// Successors pruned as unreachable.
+    pub pruned: usize,
+}
+
+/// Why the search stopped without a candidate.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SearchError {
+    /// The oracle failed as a whole.
+    #[error(transparent)]
+    Oracle(#[from] OracleError),
+    /// An action's target could not be computed (the scene lacks what the action names).
+    #[error("action {action}: {reason}")]
+    Geometry {
+        /// The action.
+        action: String,
+        /// Why.
+        reason: String,
+    },
+}
+
+/// Where each object rests (by name).
+type Positions = Vec<(String, Point3<f64>)>;
+
+#[derive(Debug, Clone)]
+struct Node {
+    cost: f64,
+    state: State,
+    ee: Point3<f64>,
+    objects: Vec<(String, Point3<f64>)>,
+    actions: Vec<usize>,
+    targets: Vec<Point3<f64>>,
+}
+
+#[derive(Debug)]
+struct Queued(Node);
+
+impl PartialEq for Queued {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == Ordering::Equal
+    }
+}
+impl Eq for Queued {}
+impl PartialOrd for Queued {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for Queued {
+    fn cmp(&self, other: &Self) -> Ordering {
+        // Min-heap on cost; among equals, fewer actions first, then the action indices, so the
+        // order is deterministic.
+        other
+            .0
+            .cost
+            .total_cmp(&self.0.cost)
+            .then_with(|| other.0.actions.len().cmp(&self.0.actions.len()))
+            .then_with(|| other.0.actions.cmp(&self.0.actions))
+    }
+}
+
+/// The search, resumable: [`Search::next_candidate`] returns candidates cheapest first.
+#[derive(Debug)]
+pub struct Search<'a> {
+    task: &'a Task,
+    mode: Mode,
+    oracle: Option<&'a dyn ReachOracle>,
+    actions: Vec<GroundAction>,
+    goal_on: HashSet<(String, String)>,
+    open: BinaryHeap<Queued>,
+    closed: HashSet<(State, [i64; 3])>,
+    max_expansions: usize,
+    /// Reasons successors were pruned (the first few), to explain a failure.
+    pub pruned_reasons: Vec<String>,
+    /// Counters.
+    pub stats: SearchStats,
+}
+
+impl<'a> Search<'a> {
+    /// A search for `task` from the end-effector position `ee0`. `oracle` is required in
+    /// [`Mode::Rlgp`].
+    ///
+    /// # Errors
+    /// [`SearchError::Geometry`] when grounding fails.
+    pub fn new(
+        task: &'a Task,
+        mode: Mode,
+        oracle: Option<&'a dyn ReachOracle>,
+        ee0: Point3<f64>,
+        max_expansions: usize,
+    ) -> Result<Search<'a>, SearchError> {
+        let actions =
+            pddl::ground(&task.domain, &task.problem).map_err(|e| SearchError::Geometry {
+                action: "grounding".to_string(),
+                reason: e.to_string(),
+            })?;
+        let goal_on = task
+            .problem
+            .goal
+            .positive
+            .iter()
+            .filter(|f| f.predicate == "on" && f.args.len() == 2)
+            .map(|f| (f.args[0].clone(), f.args[1].clone()))
+            .collect();
+        let objects = task
+            .scene
+            .objects
+            .iter()
+            .map(|o| {
+                (
+                    o.name.clone(),
+                    Point3::from(o.world_from_object.translation.vector),
+                )
+            })
+            .collect();
+        let mut open = BinaryHeap::new();
+        open.push(Queued(Node {
+            cost: 0.0,
+            state: task.problem.init.clone(),
+            ee: ee0,
+            objects,
+            actions: Vec::new(),
+            targets: Vec::new(),
+        }));
+        Ok(Search {
+            task,
+            mode,
+            oracle,
+            actions,
+            goal_on,
+            open,
+            closed: HashSet::new(),
+            max_expansions,
+            pruned_reasons: Vec::new(),
+            stats: SearchStats::default(),
+        })
+    }
+
+    /// The next cheapest goal-reaching sequence, or `None` when the search space (or the
+    /// expansion budget) is exhausted.
+    ///
+    /// # Errors
+    /// [`SearchError`] when the oracle fails as a whole or a target cannot be computed.
+    pub fn next_candidate(&mut self) -> Result<Option<Candidate>, SearchError> {
+        while let Some(Queued(node)) = self.open.pop() {
+            if pddl::satisfies(&node.state, &self.task.problem.goal) {
+                return Ok(Some(Candidate {
+                    actions: node
+                        .actions
+                        .iter()
+                        .map(|&i| self.actions[i].clone())
+                        .collect(),
+                    targets: node.targets.clone(),
+                    cost: node.cost,
+                }));
+            }
+            let key = (node.state.clone(), quantise(&node.ee));
+            if !self.closed.insert(key) {
+                continue;
+            }
+            if self.stats.expanded >= self.max_expansions {
+                return Ok(None);
+            }
+            self.stats.expanded += 1;
+            self.expand(&node)?;
+        }
+        Ok(None)
+    }
+
+    fn expand(&mut self, node: &Node) -> Result<(), SearchError> {
+        let mut succ: Vec<(usize, Point3<f64>, Positions)> = Vec::new();
+        for (i, a) in self.actions.iter().enumerate() {
+            if !pddl::applicable(a, &node.state) {
+                continue;
+            }
+            if a.name == "place"
+                && a.args.len() == 2
+                && !self
+                    .goal_on
+                    .contains(&(a.args[0].clone(), a.args[1].clone()))
+            {
+                continue;
+            }
+            let (target, objects) = self.target(a, node)?;
+            succ.push((i, target, objects));
+        }
+        if succ.is_empty() {
+            return Ok(());
+        }
+        let costs: Vec<(f64, String)> = match (self.mode, self.oracle) {
+            (Mode::Rlgp, Some(oracle)) => {
+                let pairs: Vec<_> = succ.iter().map(|(_, t, _)| (node.ee, *t)).collect();
+                self.stats.heuristic_queries += pairs.len();
+                let answers = oracle.heuristic(&pairs)?;
+                self.stats.library_hits += answers.iter().filter(|a| a.from_library).count();
+                answers.into_iter().map(|a| (a.cost, a.reason)).collect()
+            }
+            _ => succ
+                .iter()
+                .map(|(_, t, _)| ((t - node.ee).norm(), String::new()))
+                .collect(),
+        };
+        for ((i, target, objects), (cost, reason)) in succ.into_iter().zip(costs) {
+            if !cost.is_finite() {
+                self.stats.pruned += 1;
+                if self.pruned_reasons.len() < 8 {
+                    self.pruned_reasons
+                        .push(format!("{}: {reason}", self.actions[i]));
+                }
+                continue;
+            }
+            let a = &self.actions[i];
+            let mut actions = node.actions.clone();
+            actions.push(i);
+            let mut targets = node.targets.clone();
+            targets.push(target);
+            self.open.push(Queued(Node {
+                cost: node.cost + cost,
+                state: pddl::apply(a, &node.state),
+                ee: target,
+                objects,
+                actions,
+                targets,
+            }));
+        }
+        Ok(())
+    }
+
+    /// The end-effector target of `a` from `node`, and the object positions after it.
+    fn target(
+        &self,
+        a: &GroundAction,
+        node: &Node,
+    ) -> Result<(Point3<f64>, Positions), SearchError> {
+        let geometry = |reason: String| SearchError::Geometry {
+            action: a.to_string(),
+            reason,
+        };
+        let object = a
+            .args
+            .first()
+            .ok_or_else(|| geometry("has no object argument".to_string()))?;
+        let at = node
+            .objects
+            .iter()
+            .find(|(n, _)| n == object)
+            .map(|(_, p)| *p)
+            .ok_or_else(|| geometry(format!("'{object}' is not an object of the scene")))?;
+        match a.name.as_str() {
+            "pick" => Ok((at, node.objects.clone())),
+            "place" => {
+                let surface = a
+                    .args
+                    .get(1)
+                    .ok_or_else(|| geometry("has no surface argument".to_string()))?;
+                let slot = node
+                    .state
+                    .iter()
+                    .filter(|f: &&Fact| f.predicate == "on" && f.args.get(1) == Some(surface))
+                    .count();
+                let half_z = self
+                    .task
+                    .scene
+                    .objects
+                    .iter()
+                    .find(|o| &o.name == object)
+                    .map_or(0.05, |o| 0.5 * o.size.z);
+                let p = slot_position(self.task, surface, slot, half_z).map_err(geometry)?;
+                let mut objects = node.objects.clone();
+                for (n, q) in &mut objects {
+                    if n == object {
+                        *q = p;
+                    }
+                }
+                Ok((p, objects))
+            }
+            other => Err(geometry(format!(
+                "no geometric meaning is defined for '{other}' (known: pick, place)"
+            ))),
+        }
+    }
+}
+
+fn quantise(p: &Point3<f64>) -> [i64; 3] {
+    [
+        (p.x * 1000.0).round() as i64,
+        (p.y * 1000.0).round() as i64,
+        (p.z * 1000.0).round() as i64,
+    ]
+}
+
+/// Where the `slot`-th object placed on `surface` goes: the centre of a tray (slots spread along
+/// its longer side, 12 cm apart, alternating sides), at `half_z` above the top.
+fn slot_position(
+    task: &Task,
+    surface: &str,
+    slot: usize,
+    half_z: f64,
+) -> Result<Point3<f64>, String> {
+    let (pose, size, top) = match task.scene.find(surface) {
+        Some(NamedThing::Tray(t)) => (t.world_from_tray, t.size, t.top()),
+        Some(NamedThing::Body(b)) => {
+            let (_, half) = b.shape.local_aabb();
+            (b.world_from_body, 2.0 * half, b.top())
+        }
+        _ => return Err(format!("'{surface}' is not a tray or table of the scene")),
+    };
+    let step = 0.12;
+    let k = slot as f64;
+    let offset = if slot == 0 {
+        0.0
+    } else if slot % 2 == 1 {
+        step * k.div_euclid(2.0).max(0.0) + step
+    } else {
+        -step * (k / 2.0)
+    };
+    let along = if size.x >= size.y {
+        nalgebra::Vector3::new(offset, 0.0, 0.0)
+    } else {
+        nalgebra::Vector3::new(0.0, offset, 0.0)
+    };
+    let limit = 0.5 * size.x.max(size.y);
+    if offset.abs() > limit {
+        return Err(format!(
+            "no room for a {}th object on '{surface}'",
+            slot + 1
+        ));
+    }
+    let p = pose * Point3::from(along);
+    Ok(Point3::new(p.x, p.y, top + half_z + 0.01))
+}

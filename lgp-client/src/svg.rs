@@ -1,0 +1,942 @@
+//! A top-down picture of a plan, in the style of the paper's Fig. 5, written as SVG by hand.
+//!
+//! The picture shows the world's xy plane (y up), fitted to the scene's bodies and the base path
+//! with a margin: a metre grid with a 1 m scale bar; tables, walls, obstacles and cabinet parts
+//! as their footprints (rotated rectangles, circles, or the convex hull of a tilted shape's
+//! outline) in their colours with a darker outline; trays; drawers at their initial opening;
+//! objects at their initial poses as small squares labelled with their names; the base path as
+//! an orange polyline; action keyframes as numbered dots; the start pose as a triangle pointing
+//! along the base yaw; and, when a [`VerifyReport`] is given, every colliding stretch in red
+//! (joint-limit stretches dashed purple). A legend and the title sit beside and above the map.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::{Isometry3, Point3};
+use robots::scene::Colour;
+use robots::{Scene, Shape};
+
+use crate::trajectory::Trajectory;
+use crate::verify::{Issue, IssueKind, VerifyReport};
+
+/// Margin round the content, metres.
+const MARGIN_M: f64 = 0.5;
+/// Longest side of the map, pixels (before clamping the scale).
+const MAP_PX: f64 = 800.0;
+/// Padding round the map for axis labels, pixels.
+const PAD: f64 = 40.0;
+/// Height of the title band, pixels.
+const TITLE_H: f64 = 36.0;
+/// Width of the legend column, pixels.
+const LEGEND_W: f64 = 230.0;
+/// Height of the band below the map holding the scale bar, pixels.
+const BOTTOM_H: f64 = 44.0;
+/// Smallest drawn edge of an object square, pixels.
+const MIN_OBJECT_PX: f64 = 6.0;
+
+/// Colour of the base path (the paper's yellow-orange).
+const PATH_COLOUR: &str = "#f0a000";
+/// Colour of colliding stretches.
+const COLLISION_COLOUR: &str = "#e00000";
+/// Colour of joint-limit stretches.
+const LIMIT_COLOUR: &str = "#9b30c8";
+/// Colour of the start pose.
+const START_COLOUR: &str = "#2a9d3a";
+
+/// Renders the plan as an SVG document (UTF-8 text starting with `<svg`).
+///
+/// `traj` supplies the base path (the first two values of every point; points with fewer or
+/// non-finite values are left out) and the phase switches; `report`, when given, adds the
+/// colliding stretches of its [`IssueKind::Collision`] issues.
+pub fn plan_svg(
+    scene: &Scene,
+    traj: &Trajectory,
+    report: Option<&VerifyReport>,
+    title: &str,
+) -> String {
+    let items = scene_items(scene);
+    let base: Vec<Option<(f64, f64)>> = traj.points.iter().map(|q| base_xy(q)).collect();
+
+    // Bounds of everything drawn.
+    let mut lo = (f64::INFINITY, f64::INFINITY);
+    let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+    let mut grow = |x: f64, y: f64| {
+        if x.is_finite() && y.is_finite() {
+            lo = (lo.0.min(x), lo.1.min(y));
+            hi = (hi.0.max(x), hi.1.max(y));
+        }
+    };
+    for item in &items {
+        for (x, y) in item.footprint.outline() {
+            grow(x, y);
+        }
+    }
+    for &(x, y) in base.iter().flatten() {
+        grow(x, y);
+    }
+    if !lo.0.is_finite() {
+        lo = (-1.0, -1.0);
+        hi = (1.0, 1.0);
+    }
+    let (mut xmin, mut ymin) = (lo.0 - MARGIN_M, lo.1 - MARGIN_M);
+    let (mut xmax, mut ymax) = (hi.0 + MARGIN_M, hi.1 + MARGIN_M);
+    // At least 2 m each way, centred.
+    for (a, b) in [(&mut xmin, &mut xmax), (&mut ymin, &mut ymax)] {
+        let w = *b - *a;
+        if w < 2.0 {
+            let c = 0.5 * (*a + *b);
+            *a = c - 1.0;
+            *b = c + 1.0;
+        }
+    }
+    let scale = (MAP_PX / (xmax - xmin).max(ymax - ymin)).clamp(40.0, 250.0);
+    let view = View {
+        xmin,
+        ymax,
+        scale,
+        ox: PAD,
+        oy: TITLE_H + PAD * 0.5,
+    };
+    let map_w = (xmax - xmin) * scale;
+    let map_h = (ymax - ymin) * scale;
+    let width = PAD + map_w + PAD * 0.5 + LEGEND_W;
+    let height = view.oy + map_h + BOTTOM_H;
+
+    let mut s = String::with_capacity(16 * 1024);
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#,
+        w = width.ceil(),
+        h = height.ceil()
+    );
+    let _ = writeln!(s, "<title>{}</title>", esc(title));
+    let _ = writeln!(
+        s,
+        r##"<rect x="0" y="0" width="{:.0}" height="{:.0}" fill="#ffffff"/>"##,
+        width.ceil(),
+        height.ceil()
+    );
+
+    // Map frame and grid.
+    let _ = writeln!(
+        s,
+        r##"<rect class="map" x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#fbfbf8" stroke="#999999" stroke-width="1"/>"##,
+        view.ox, view.oy, map_w, map_h
+    );
+    let _ = writeln!(s, r##"<g class="grid" font-size="10" fill="#666666">"##);
+    let mut x = xmin.ceil();
+    while x <= xmax {
+        let px = view.x(x);
+        let stroke = if x == 0.0 { "#bbbbbb" } else { "#e2e2e2" };
+        let _ = writeln!(
+            s,
+            r#"<line x1="{px:.1}" y1="{:.1}" x2="{px:.1}" y2="{:.1}" stroke="{stroke}" stroke-width="1"/>"#,
+            view.oy,
+            view.oy + map_h
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{px:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            view.oy + map_h + 12.0,
+            fmt_metre(x)
+        );
+        x += 1.0;
+    }
+    let mut y = ymin.ceil();
+    while y <= ymax {
+        let py = view.y(y);
+        let stroke = if y == 0.0 { "#bbbbbb" } else { "#e2e2e2" };
+        let _ = writeln!(
+            s,
+            r#"<line x1="{:.1}" y1="{py:.1}" x2="{:.1}" y2="{py:.1}" stroke="{stroke}" stroke-width="1"/>"#,
+            view.ox,
+            view.ox + map_w
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
+            view.ox - 4.0,
+            py + 3.5,
+            fmt_metre(y)
+        );
+        y += 1.0;
+    }
+    let _ = writeln!(s, "</g>");
+
+    // Scene, lowest tops first so that what lies on top stays visible; objects last.
+    let _ = writeln!(s, r#"<g class="scene">"#);
+    for item in &items {
+        draw_item(&mut s, &view, item);
+    }
+    let _ = writeln!(s, "</g>");
+
+    // Base path, split where points are unusable.
+    let _ = writeln!(s, r#"<g class="path">"#);
+    for run in base.split(|p| p.is_none()) {
+        let pts: Vec<(f64, f64)> = run.iter().flatten().copied().collect();
+        if pts.is_empty() {
+            continue;
+        }
+        let _ = writeln!(
+            s,
+            r#"<polyline class="base-path" points="{}" fill="none" stroke="{PATH_COLOUR}" stroke-width="2" stroke-linejoin="round" stroke-linecap="round"/>"#,
+            view.points(&pts)
+        );
+    }
+    let _ = writeln!(s, "</g>");
+
+    // Verifier findings.
+    let mut drew_collision = false;
+    let mut drew_limit = false;
+    if let Some(report) = report {
+        let _ = writeln!(s, r#"<g class="issues">"#);
+        for issue in &report.issues {
+            let (class, colour, dash) = match issue.kind {
+                IssueKind::Collision => ("collision", COLLISION_COLOUR, ""),
+                IssueKind::JointLimit => ("limit", LIMIT_COLOUR, r#" stroke-dasharray="6 4""#),
+                IssueKind::Malformed => continue,
+            };
+            let pts = stretch(&base, issue);
+            let Some(&first) = pts.first() else {
+                continue;
+            };
+            let mut pts = pts;
+            if pts.len() == 1 {
+                pts.push(first);
+            }
+            let _ = writeln!(
+                s,
+                r#"<polyline class="{class}" points="{}" fill="none" stroke="{colour}" stroke-width="4" stroke-opacity="0.85" stroke-linecap="round"{dash}><title>{}</title></polyline>"#,
+                view.points(&pts),
+                esc(&issue.to_string())
+            );
+            let _ = writeln!(
+                s,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="3.5" fill="{colour}"/>"#,
+                view.x(first.0),
+                view.y(first.1)
+            );
+            match issue.kind {
+                IssueKind::Collision => drew_collision = true,
+                _ => drew_limit = true,
+            }
+        }
+        let _ = writeln!(s, "</g>");
+    }
+
+    // Keyframes: the end of phase k is the keyframe of action k + 1 (1-based).
+    let _ = writeln!(
+        s,
+        r##"<g class="keyframes" font-size="11" font-weight="bold" fill="#222222">"##
+    );
+    let n_phases = traj.phase_starts.len();
+    let last = traj.points.len().checked_sub(1);
+    let ends = traj
+        .phase_starts
+        .iter()
+        .skip(1)
+        .copied()
+        .chain(last.filter(|_| n_phases > 0));
+    for (k, index) in ends.enumerate() {
+        let Some(&Some((x, y))) = base.get(index) else {
+            continue;
+        };
+        let (px, py) = (view.x(x), view.y(y));
+        let _ = writeln!(
+            s,
+            r##"<circle class="keyframe" cx="{px:.1}" cy="{py:.1}" r="4.5" fill="#222222" stroke="#ffffff" stroke-width="1"/>"##
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}">{}</text>"#,
+            px + 6.0,
+            py - 6.0,
+            k + 1
+        );
+    }
+    let _ = writeln!(s, "</g>");
+
+    // Start pose.
+    if let Some(q) = traj.points.first()
+        && let Some((x, y)) = base_xy(q)
+    {
+        let yaw = q.get(2).copied().filter(|v| v.is_finite()).unwrap_or(0.0);
+        let (px, py) = (view.x(x), view.y(y));
+        // Screen direction of the base x axis (y flipped).
+        let (dx, dy) = (yaw.cos(), -yaw.sin());
+        let tip = (px + 14.0 * dx, py + 14.0 * dy);
+        let l = (px - 7.0 * dx - 7.0 * dy, py - 7.0 * dy + 7.0 * dx);
+        let r = (px - 7.0 * dx + 7.0 * dy, py - 7.0 * dy - 7.0 * dx);
+        let _ = writeln!(
+            s,
+            r##"<polygon class="start" points="{:.1},{:.1} {:.1},{:.1} {:.1},{:.1}" fill="{START_COLOUR}" stroke="#145a1e" stroke-width="1"/>"##,
+            tip.0, tip.1, l.0, l.1, r.0, r.1
+        );
+    }
+
+    // Scale bar below the map.
+    let bar_y = view.oy + map_h + 30.0;
+    let bar_x = view.ox;
+    let _ = writeln!(
+        s,
+        r##"<g class="scale-bar" stroke="#222222" stroke-width="2" font-size="11" fill="#222222"><line x1="{bar_x:.1}" y1="{bar_y:.1}" x2="{:.1}" y2="{bar_y:.1}"/><line x1="{bar_x:.1}" y1="{:.1}" x2="{bar_x:.1}" y2="{:.1}"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><text x="{:.1}" y="{:.1}" stroke="none">1 m</text></g>"##,
+        bar_x + scale,
+        bar_y - 4.0,
+        bar_y + 4.0,
+        bar_x + scale,
+        bar_y - 4.0,
+        bar_x + scale,
+        bar_y + 4.0,
+        bar_x + scale + 6.0,
+        bar_y + 4.0
+    );
+
+    // Title.
+    let _ = writeln!(
+        s,
+        r##"<text class="title" x="{:.1}" y="24" font-size="16" font-weight="bold" fill="#111111">{}</text>"##,
+        PAD,
+        esc(title)
+    );
+
+    // Legend.
+    legend(
+        &mut s,
+        &items,
+        traj,
+        report,
+        (view.ox + map_w + PAD * 0.5, view.oy),
+        (drew_collision, drew_limit),
+    );
+
+    s.push_str("</svg>\n");
+    s
+}
+
+/// Writes [`plan_svg`] to `path`.
+pub fn write_plan_svg(
+    path: impl AsRef<Path>,
+    scene: &Scene,
+    traj: &Trajectory,
+    report: Option<&VerifyReport>,
+    title: &str,
+) -> std::io::Result<()> {
+    std::fs::write(path, plan_svg(scene, traj, report, title))
+}
+
+/// World-to-pixel mapping (y flipped).
+struct View {
+    xmin: f64,
+    ymax: f64,
+    scale: f64,
+    ox: f64,
+    oy: f64,
+}
+
+impl View {
+    fn x(&self, x: f64) -> f64 {
+        self.ox + (x - self.xmin) * self.scale
+    }
+    fn y(&self, y: f64) -> f64 {
+        self.oy + (self.ymax - y) * self.scale
+    }
+    /// `x,y x,y ...` in pixels.
+    fn points(&self, pts: &[(f64, f64)]) -> String {
+        let mut out = String::with_capacity(pts.len() * 14);
+        for (i, &(x, y)) in pts.iter().enumerate() {
+            if i > 0 {
+                out.push(' ');
+            }
+            let _ = write!(out, "{:.1},{:.1}", self.x(x), self.y(y));
+        }
+        out
+    }
+}
+
+/// A scene element to draw.
+struct Item {
+    name: String,
+    /// Height of the top of its world bounding box (drawing order).
+    top: f64,
+    /// A movable object (drawn last, at least a few pixels, with its name).
+    object: bool,
+    kind: &'static str,
+    colour: [f64; 3],
+    footprint: Footprint,
+}
+
+/// The xy outline of a shape.
+enum Footprint {
+    /// A rectangle rotated by `yaw` about its centre.
+    Rect {
+        cx: f64,
+        cy: f64,
+        w: f64,
+        h: f64,
+        yaw: f64,
+    },
+    /// A circle.
+    Circle { cx: f64, cy: f64, r: f64 },
+    /// A convex polygon (counter-clockwise).
+    Polygon(Vec<(f64, f64)>),
+}
+
+impl Footprint {
+    /// Points whose bounding box is the footprint's.
+    fn outline(&self) -> Vec<(f64, f64)> {
+        match self {
+            Footprint::Rect { cx, cy, w, h, yaw } => rect_corners(*cx, *cy, *w, *h, *yaw),
+            Footprint::Circle { cx, cy, r } => {
+                vec![(cx - r, cy - r), (cx + r, cy + r)]
+            }
+            Footprint::Polygon(p) => p.clone(),
+        }
+    }
+}
+
+fn rect_corners(cx: f64, cy: f64, w: f64, h: f64, yaw: f64) -> Vec<(f64, f64)> {
+    let (c, s) = (yaw.cos(), yaw.sin());
+    [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)]
+        .iter()
+        .map(|(sx, sy)| {
+            let (lx, ly) = (sx * 0.5 * w, sy * 0.5 * h);
+            (cx + c * lx - s * ly, cy + s * lx + c * ly)
+        })
+        .collect()
+}
+
+/// The footprint of `shape` at `pose`: exact for upright boxes, cylinders, capsules and spheres,
+/// the convex hull of the projected outline otherwise.
+fn footprint(shape: &Shape, pose: &Isometry3<f64>) -> Footprint {
+    let r = pose.rotation.to_rotation_matrix();
+    let upright = r[(2, 2)].abs() > 1.0 - 1e-9;
+    let t = pose.translation.vector;
+    let project = |pts: &[Point3<f64>]| -> Footprint {
+        let xy: Vec<(f64, f64)> = pts
+            .iter()
+            .map(|p| {
+                let w = pose * p;
+                (w.x, w.y)
+            })
+            .collect();
+        Footprint::Polygon(convex_hull(xy))
+    };
+    let circle_points = |r: f64, z: f64| -> Vec<Point3<f64>> {
+        (0..32)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 32.0;
+                Point3::new(r * a.cos(), r * a.sin(), z)
+            })
+            .collect()
+    };
+    match shape {
+        Shape::Box { half_extents: h } => {
+            if upright {
+                Footprint::Rect {
+                    cx: t.x,
+                    cy: t.y,
+                    w: 2.0 * h.x,
+                    h: 2.0 * h.y,
+                    yaw: r[(1, 0)].atan2(r[(0, 0)]),
+                }
+            } else {
+                let mut corners = Vec::with_capacity(8);
+                for i in 0..8 {
+                    let s = |bit: usize| if i & bit == 0 { -1.0 } else { 1.0 };
+                    corners.push(Point3::new(s(1) * h.x, s(2) * h.y, s(4) * h.z));
+                }
+                project(&corners)
+            }
+        }
+        Shape::Sphere { radius } => Footprint::Circle {
+            cx: t.x,
+            cy: t.y,
+            r: *radius,
+        },
+        Shape::Cylinder {
+            radius,
+            half_length,
+        } => {
+            if upright {
+                Footprint::Circle {
+                    cx: t.x,
+                    cy: t.y,
+                    r: *radius,
+                }
+            } else {
+                let mut pts = circle_points(*radius, -half_length);
+                pts.extend(circle_points(*radius, *half_length));
+                project(&pts)
+            }
+        }
+        Shape::Capsule {
+            radius,
+            half_length,
+        } => {
+            if upright {
+                Footprint::Circle {
+                    cx: t.x,
+                    cy: t.y,
+                    r: *radius,
+                }
+            } else {
+                // The projection of a capsule is the hull of its two end discs' shadows.
+                let axis = pose.rotation * nalgebra::Vector3::z();
+                let mut xy = Vec::with_capacity(64);
+                for end in [-half_length, *half_length] {
+                    let c = t + axis * end;
+                    for i in 0..32 {
+                        let a = i as f64 * std::f64::consts::TAU / 32.0;
+                        xy.push((c.x + radius * a.cos(), c.y + radius * a.sin()));
+                    }
+                }
+                Footprint::Polygon(convex_hull(xy))
+            }
+        }
+        Shape::Convex { points } => project(points),
+    }
+}
+
+/// Andrew's monotone chain; drops non-finite points.
+fn convex_hull(mut pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    pts.retain(|p| p.0.is_finite() && p.1.is_finite());
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(pts.len() * 2);
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+fn scene_items(scene: &Scene) -> Vec<Item> {
+    let item =
+        |name: &str, kind: &'static str, shape: &Shape, pose: &Isometry3<f64>, colour: &Colour| {
+            Item {
+                name: name.to_string(),
+                top: shape_top(shape, pose),
+                object: false,
+                kind,
+                colour: colour.rgb,
+                footprint: footprint(shape, pose),
+            }
+        };
+    let mut items = Vec::new();
+    for b in &scene.bodies {
+        items.push(item(
+            &b.name,
+            b.kind.as_str(),
+            &b.shape,
+            &b.world_from_body,
+            &b.colour,
+        ));
+    }
+    for c in &scene.cabinets {
+        for p in &c.parts {
+            items.push(item(
+                &p.name,
+                p.kind.as_str(),
+                &p.shape,
+                &p.world_from_body,
+                &p.colour,
+            ));
+        }
+        let d = &c.drawer;
+        let bodies = scene.drawer_bodies(d, d.opening);
+        for ((body, colour), kind) in bodies
+            .iter()
+            .zip([&d.colour, &d.knob.colour])
+            .zip(["drawer", "knob"])
+        {
+            items.push(item(
+                &body.name,
+                kind,
+                &body.shape,
+                &body.world_from_body,
+                colour,
+            ));
+        }
+    }
+    for t in &scene.trays {
+        items.push(item(
+            &t.name,
+            "tray",
+            &t.shape(),
+            &t.world_from_tray,
+            &t.colour,
+        ));
+    }
+    items.sort_by(|a, b| a.top.total_cmp(&b.top));
+    for o in &scene.objects {
+        let mut it = item(
+            &o.name,
+            "object",
+            &o.shape(),
+            &o.world_from_object,
+            &o.colour,
+        );
+        it.object = true;
+        items.push(it);
+    }
+    items
+}
+
+/// Top of the world bounding box of `shape` at `pose`.
+fn shape_top(shape: &Shape, pose: &Isometry3<f64>) -> f64 {
+    let (centre, half) = shape.local_aabb();
+    let r = pose.rotation.to_rotation_matrix();
+    (pose * centre).z + (0..3).map(|i| r[(2, i)].abs() * half[i]).sum::<f64>()
+}
+
+fn draw_item(s: &mut String, view: &View, item: &Item) {
+    let fill = rgb(item.colour, 1.0);
+    let stroke = rgb(item.colour, 0.55);
+    let is_object = item.object;
+    let width = if is_object { 1.0 } else { 1.5 };
+    let head = format!(
+        r#"class="{}" fill="{fill}" stroke="{stroke}" stroke-width="{width}""#,
+        item.kind
+    );
+    let tip = format!("<title>{}</title>", esc(&item.name));
+    match &item.footprint {
+        Footprint::Rect { cx, cy, w, h, yaw } => {
+            let (mut pw, mut ph) = (w * view.scale, h * view.scale);
+            if is_object {
+                pw = pw.max(MIN_OBJECT_PX);
+                ph = ph.max(MIN_OBJECT_PX);
+            }
+            let (px, py) = (view.x(*cx), view.y(*cy));
+            let _ = writeln!(
+                s,
+                r#"<rect {head} x="{:.1}" y="{:.1}" width="{pw:.1}" height="{ph:.1}" transform="rotate({:.2} {px:.1} {py:.1})">{tip}</rect>"#,
+                px - 0.5 * pw,
+                py - 0.5 * ph,
+                -yaw.to_degrees()
+            );
+        }
+        Footprint::Circle { cx, cy, r } => {
+            let mut pr = r * view.scale;
+            if is_object {
+                pr = pr.max(0.5 * MIN_OBJECT_PX);
+            }
+            let _ = writeln!(
+                s,
+                r#"<circle {head} cx="{:.1}" cy="{:.1}" r="{pr:.1}">{tip}</circle>"#,
+                view.x(*cx),
+                view.y(*cy)
+            );
+        }
+        Footprint::Polygon(pts) => {
+            if pts.is_empty() {
+                return;
+            }
+            let _ = writeln!(
+                s,
+                r#"<polygon {head} points="{}">{tip}</polygon>"#,
+                view.points(pts)
+            );
+        }
+    }
+    if is_object {
+        let outline = item.footprint.outline();
+        let n = outline.len().max(1) as f64;
+        let (cx, cy) = outline
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+        let _ = writeln!(
+            s,
+            r##"<text class="object-name" x="{:.1}" y="{:.1}" font-size="9" fill="#333333">{}</text>"##,
+            view.x(cx) + 5.0,
+            view.y(cy) - 5.0,
+            esc(&item.name)
+        );
+    }
+}
+
+fn legend(
+    s: &mut String,
+    items: &[Item],
+    traj: &Trajectory,
+    report: Option<&VerifyReport>,
+    (x, y0): (f64, f64),
+    (collision, limit): (bool, bool),
+) {
+    let _ = writeln!(s, r##"<g class="legend" font-size="11" fill="#222222">"##);
+    let _ = writeln!(
+        s,
+        r#"<text x="{x:.1}" y="{:.1}" font-size="12" font-weight="bold">Legend</text>"#,
+        y0 + 10.0
+    );
+    let text_x = x + 30.0;
+    let entry = |s: &mut String, y: f64, symbol: String, label: &str| {
+        let _ = writeln!(s, "{symbol}");
+        let _ = writeln!(
+            s,
+            r#"<text x="{text_x:.1}" y="{:.1}">{}</text>"#,
+            y + 4.0,
+            esc(label)
+        );
+    };
+    let line = |y: f64, colour: &str, w: f64, dash: &str| {
+        format!(
+            r#"<line x1="{x:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="{colour}" stroke-width="{w}"{dash}/>"#,
+            x + 22.0
+        )
+    };
+    let mut cur = y0 + 30.0;
+    entry(
+        s,
+        cur,
+        line(cur, PATH_COLOUR, 2.0, ""),
+        &format!("base path ({:.1} m)", path_length(traj)),
+    );
+    cur += 20.0;
+    if collision || report.is_some() {
+        entry(
+            s,
+            cur,
+            line(cur, COLLISION_COLOUR, 4.0, ""),
+            "colliding stretch",
+        );
+        cur += 20.0;
+    }
+    if limit {
+        entry(
+            s,
+            cur,
+            line(cur, LIMIT_COLOUR, 4.0, r#" stroke-dasharray="6 4""#),
+            "joint beyond its limit",
+        );
+        cur += 20.0;
+    }
+    entry(
+        s,
+        cur,
+        format!(
+            r##"<polygon points="{:.1},{cur:.1} {:.1},{:.1} {:.1},{:.1}" fill="{START_COLOUR}" stroke="#145a1e"/>"##,
+            x + 18.0,
+            x + 4.0,
+            cur - 6.0,
+            x + 4.0,
+            cur + 6.0
+        ),
+        "start pose (points along yaw)",
+    );
+    cur += 20.0;
+    entry(
+        s,
+        cur,
+        format!(
+            r##"<circle cx="{:.1}" cy="{cur:.1}" r="4.5" fill="#222222"/>"##,
+            x + 11.0
+        ),
+        "n: keyframe of action n",
+    );
+    cur += 20.0;
+    // One swatch per kind of scene element, in the colour of its first instance.
+    for kind in ["table", "wall", "obstacle", "drawer", "tray", "object"] {
+        let Some(item) = items.iter().find(|i| i.kind == kind) else {
+            continue;
+        };
+        entry(
+            s,
+            cur,
+            format!(
+                r#"<rect x="{:.1}" y="{:.1}" width="16" height="10" fill="{}" stroke="{}" stroke-width="1"/>"#,
+                x + 3.0,
+                cur - 5.0,
+                rgb(item.colour, 1.0),
+                rgb(item.colour, 0.55)
+            ),
+            kind,
+        );
+        cur += 20.0;
+    }
+    let (status, detail) = match report {
+        None => ("not verified".to_string(), None),
+        Some(r) if r.ok => (
+            "verified: ok".to_string(),
+            Some(format!("{} states checked", r.checked_states)),
+        ),
+        Some(r) => {
+            let count = |k: IssueKind| r.issues.iter().filter(|i| i.kind == k).count();
+            (
+                format!(
+                    "verified: {} issue{}",
+                    r.issues.len(),
+                    if r.issues.len() == 1 { "" } else { "s" }
+                ),
+                Some(format!(
+                    "{} collision, {} limit, {} malformed",
+                    count(IssueKind::Collision),
+                    count(IssueKind::JointLimit),
+                    count(IssueKind::Malformed)
+                )),
+            )
+        }
+    };
+    let _ = writeln!(
+        s,
+        r#"<text class="status" x="{x:.1}" y="{:.1}" font-weight="bold">{}</text>"#,
+        cur + 8.0,
+        esc(&status)
+    );
+    if let Some(detail) = detail {
+        let _ = writeln!(
+            s,
+            r#"<text x="{x:.1}" y="{:.1}" font-size="10">{}</text>"#,
+            cur + 22.0,
+            esc(&detail)
+        );
+    }
+    let _ = writeln!(s, "</g>");
+}
+
+/// The base positions along an issue's stretch, from `(point_index, t)` to
+/// `(until_point, until_t)`.
+fn stretch(base: &[Option<(f64, f64)>], issue: &Issue) -> Vec<(f64, f64)> {
+    let at = |i: usize, t: f64| -> Option<(f64, f64)> {
+        let a = (*base.get(i)?)?;
+        if t <= 0.0 {
+            return Some(a);
+        }
+        match base.get(i + 1).copied().flatten() {
+            Some(b) => Some((a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1))),
+            None => Some(a),
+        }
+    };
+    let mut pts = Vec::new();
+    pts.extend(at(issue.point_index, issue.t));
+    let until = issue.until_point.max(issue.point_index);
+    for i in issue.point_index + 1..=until {
+        pts.extend(at(i, 0.0));
+    }
+    if issue.until_t > 0.0 || until == issue.point_index {
+        pts.extend(at(until, issue.until_t));
+    }
+    pts
+}
+
+/// xy length of the base path over the usable points.
+fn path_length(traj: &Trajectory) -> f64 {
+    let base: Vec<Option<(f64, f64)>> = traj.points.iter().map(|q| base_xy(q)).collect();
+    base.windows(2)
+        .filter_map(|w| Some((w[0]?, w[1]?)))
+        .map(|(a, b)| (b.0 - a.0).hypot(b.1 - a.1))
+        .sum()
+}
+
+fn base_xy(q: &[f64]) -> Option<(f64, f64)> {
+    match q {
+        [x, y, ..] if x.is_finite() && y.is_finite() => Some((*x, *y)),
+        _ => None,
+    }
+}
+
+/// `rgb(r,g,b)` of a colour with components in `[0, 1]`, scaled by `factor` (darker below 1).
+fn rgb(c: [f64; 3], factor: f64) -> String {
+    let v = |x: f64| {
+        let x = if x.is_finite() { x } else { 0.5 };
+        (x * factor).clamp(0.0, 1.0) * 255.0
+    };
+    format!(
+        "rgb({:.0},{:.0},{:.0})",
+        v(c[0]).round(),
+        v(c[1]).round(),
+        v(c[2]).round()
+    )
+}
+
+fn fmt_metre(v: f64) -> String {
+    let v = if v == 0.0 { 0.0 } else { v };
+    format!("{v:.0}")
+}
+
+/// Escapes text for XML content and attribute values; drops characters XML 1.0 forbids.
+fn esc(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            '\t' | '\n' | '\r' => out.push(c),
+            c if (c as u32) < 0x20 || c == '\u{fffe}' || c == '\u{ffff}' => {}
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn escapes_markup() {
+        assert_eq!(esc(r#"a<b>&"c'"#), "a&lt;b&gt;&amp;&quot;c&apos;");
+        assert_eq!(esc("bell\u{7}"), "bell");
+    }
+
+    #[test]
+    fn hull_of_a_square_with_an_inner_point() {
+        let h = convex_hull(vec![
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 1.0),
+            (0.0, 1.0),
+            (0.5, 0.5),
+        ]);
+        assert_eq!(h.len(), 4);
+        assert!(!h.contains(&(0.5, 0.5)));
+    }
+
+    #[test]
+    fn upright_box_is_a_rotated_rectangle() {
+        let pose = Isometry3::from_parts(
+            nalgebra::Translation3::new(1.0, 2.0, 0.5),
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 0.7),
+        );
+        let shape = Shape::Box {
+            half_extents: nalgebra::Vector3::new(0.5, 0.25, 0.1),
+        };
+        match footprint(&shape, &pose) {
+            Footprint::Rect { cx, cy, w, h, yaw } => {
+                assert_eq!((cx, cy, w, h), (1.0, 2.0, 1.0, 0.5));
+                assert!((yaw - 0.7).abs() < 1e-12);
+            }
+            _ => panic!("expected a rectangle"),
+        }
+        // Tilted: the hull of the projected corners, wider than the top face.
+        let tilted = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.0),
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.5, 0.0),
+        );
+        match footprint(&shape, &tilted) {
+            Footprint::Polygon(p) => assert!(p.len() >= 4),
+            _ => panic!("expected a polygon"),
+        }
+    }
+}

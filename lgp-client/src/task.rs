@@ -1,0 +1,313 @@
+//! A planning task: a scenario file's workspace (robot + static world + graph parameters), its
+//! movable objects placed by a seeded randomisation, and the symbolic problem (PDDL domain from
+//! a file beside the scenario, objects, initial facts and goal generated from the scene).
+//!
+//! Scenario keys read here (besides the scene and `[graph]`, see `reach_server::workspace`):
+//!
+//! ```toml
+//! [task]
+//! domain = "domains/pick_place.pddl"          # relative to the scenario file
+//! goal = ["(on block_red tray_red)", "(on block_green tray_green)"]
+//! grasp_axis = [1.0, 0.0, 0.0]                # optional: end-effector axis pointing down at
+//! grasp_tolerance_deg = 20                    # picks and places (top-down grasps)
+//!
+//! [randomise]                                 # optional
+//! objects = ["block_red", "block_green"]      # each placed uniformly in `region` (seeded)
+//! region = "blocks_area"                      # a [[region]] of the scene with `on`
+//! min_gap = 0.05                              # metres between object footprints (default 0.05)
+//! ```
+//!
+//! Types in the problem: every scene object is `movable`, every table is `table`, every tray is
+//! `tray`. Initial facts: `(on O S)` for each object resting on S, and `(handempty)` when the
+//! domain declares it.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::rngs::SmallRng;
+use rand::{RngExt, SeedableRng};
+use reach_server::Workspace;
+use robots::scene::BodyKind;
+use robots::{IkOptions, IkSolver, Scene};
+use serde::Deserialize;
+
+use crate::pddl::{self, Domain, Problem};
+
+/// Height of a placed object's bottom above its support, metres: it rests without touching, so
+/// collision checks (where touching counts) do not flag the support.
+pub const REST_GAP: f64 = 0.002;
+
+/// Tries per object before the randomisation gives up.
+const PLACEMENT_TRIES: usize = 200;
+
+/// Why a task could not be set up.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TaskError {
+    /// The scenario file could not be read or parsed.
+    #[error("{0}")]
+    Scenario(String),
+    /// The domain or the generated problem is not valid PDDL.
+    #[error(transparent)]
+    Pddl(#[from] pddl::PddlError),
+    /// The randomisation could not place an object feasibly.
+    #[error(
+        "seed {seed}: could not place '{object}' in region '{region}' after {tries} tries \
+         (each try must be collision-free, {gap} m from other objects, and reachable by IK)"
+    )]
+    Placement {
+        /// Seed.
+        seed: u64,
+        /// Object.
+        object: String,
+        /// Region.
+        region: String,
+        /// Tries made.
+        tries: usize,
+        /// Required gap.
+        gap: f64,
+    },
+}
+
+#[derive(Debug, Deserialize)]
+struct RawTaskFile {
+    task: Option<RawTask>,
+    randomise: Option<RawRandomise>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTask {
+    domain: String,
+    goal: Vec<String>,
+    grasp_axis: Option<[f64; 3]>,
+    grasp_tolerance_deg: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRandomise {
+    objects: Vec<String>,
+    region: String,
+    min_gap: Option<f64>,
+}
+
+/// A task ready to plan.
+#[derive(Debug)]
+pub struct Task {
+    /// Scenario file.
+    pub path: PathBuf,
+    /// Scenario name (the scene's).
+    pub name: String,
+    /// Seed of the randomisation.
+    pub seed: u64,
+    /// Robot + static world + graph parameters (what the reachability graph is built for).
+    pub workspace: Arc<Workspace>,
+    /// The scene with the objects where this seed put them.
+    pub scene: Scene,
+    /// The domain.
+    pub domain: Domain,
+    /// The problem generated from the scene.
+    pub problem: Problem,
+    /// End-effector axis (in its own frame) that points straight down at picks and places, with
+    /// its tolerance in radians (`[task] grasp_axis`, `grasp_tolerance_deg`, default 20).
+    pub grasp: Option<(Vector3<f64>, f64)>,
+}
+
+impl Task {
+    /// Loads a scenario and instantiates it for `seed`.
+    ///
+    /// # Errors
+    /// [`TaskError`] naming the file and what is wrong.
+    pub fn load(path: &Path, seed: u64) -> Result<Task, TaskError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| TaskError::Scenario(format!("cannot read {}: {e}", path.display())))?;
+        let origin = path.display().to_string();
+        let base = path.parent().unwrap_or(Path::new("."));
+        let workspace = Arc::new(
+            Workspace::from_toml_str(&text, base, &origin)
+                .map_err(|e| TaskError::Scenario(e.to_string()))?,
+        );
+        let raw: RawTaskFile = toml::from_str(&text)
+            .map_err(|e| TaskError::Scenario(format!("{origin}: {}", e.message())))?;
+        let Some(task) = raw.task else {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: no [task] table: a planning scenario names its PDDL domain and goal, \
+                 e.g. [task] domain = \"domains/pick_place.pddl\", goal = [\"(on a tray)\"]"
+            )));
+        };
+        let domain = pddl::load_domain(base.join(&task.domain))?;
+        let mut scene = workspace.scene().clone();
+        if let Some(r) = &raw.randomise {
+            randomise(&workspace, &mut scene, r, seed, &origin)?;
+        }
+        let problem_text = problem_text(&scene, &domain, &task.goal);
+        let problem = pddl::parse_problem(
+            &problem_text,
+            &format!("{origin} (generated problem)"),
+            &domain,
+        )?;
+        let grasp = match task.grasp_axis {
+            Some(a) => {
+                let v = Vector3::from(a);
+                if !(v.norm() > 1e-9 && v.iter().all(|x| x.is_finite())) {
+                    return Err(TaskError::Scenario(format!(
+                        "{origin}: [task].grasp_axis must be a non-zero vector, got {a:?}"
+                    )));
+                }
+                Some((
+                    v.normalize(),
+                    task.grasp_tolerance_deg.unwrap_or(20.0).to_radians(),
+                ))
+            }
+            None => None,
+        };
+        Ok(Task {
+            grasp,
+            path: path.to_path_buf(),
+            name: scene.name.clone(),
+            seed,
+            workspace,
+            scene,
+            domain,
+            problem,
+        })
+    }
+}
+
+/// The PDDL problem text for a scene.
+fn problem_text(scene: &Scene, domain: &Domain, goal: &[String]) -> String {
+    let mut objects = String::new();
+    let mut init = String::new();
+    for o in &scene.objects {
+        objects.push_str(&format!("    {} - movable\n", o.name));
+        if let Some(s) = &o.on {
+            init.push_str(&format!("    (on {} {})\n", o.name, s));
+        }
+    }
+    for b in &scene.bodies {
+        if b.kind == BodyKind::Table {
+            objects.push_str(&format!("    {} - table\n", b.name));
+        }
+    }
+    for c in &scene.cabinets {
+        for p in &c.parts {
+            if p.kind == BodyKind::Table {
+                objects.push_str(&format!("    {} - table\n", p.name));
+            }
+        }
+    }
+    for t in &scene.trays {
+        objects.push_str(&format!("    {} - tray\n", t.name));
+    }
+    if domain.predicate("handempty").is_some() {
+        init.push_str("    (handempty)\n");
+    }
+    format!(
+        "(define (problem {name})\n  (:domain {domain})\n  (:objects\n{objects}  )\n  (:init\n{init}  )\n  (:goal (and {goal})))\n",
+        name = scene.name,
+        domain = domain.name,
+        goal = goal.join(" ")
+    )
+}
+
+/// Places each listed object uniformly in the region (seeded), resting on the region's support,
+/// apart from the others, collision-free with the static world, and with its grasp point
+/// reachable by IK.
+fn randomise(
+    ws: &Workspace,
+    scene: &mut Scene,
+    r: &RawRandomise,
+    seed: u64,
+    origin: &str,
+) -> Result<(), TaskError> {
+    let Some(region) = scene.regions.iter().find(|g| g.name == r.region).cloned() else {
+        return Err(TaskError::Scenario(format!(
+            "{origin}: [randomise].region = '{}' names no [[region]]",
+            r.region
+        )));
+    };
+    let Some(support) = region.on.clone() else {
+        return Err(TaskError::Scenario(format!(
+            "{origin}: region '{}' has no `on`: objects need a support to rest on",
+            region.name
+        )));
+    };
+    let top = scene.support_top(&support).ok_or_else(|| {
+        TaskError::Scenario(format!(
+            "{origin}: region '{}' rests on '{support}', which is not a table or tray",
+            region.name
+        ))
+    })?;
+    let gap = r.min_gap.unwrap_or(0.05);
+    let mut rng = SmallRng::seed_from_u64(seed);
+    let mut solver = IkSolver::new(ws.model(), ws.world());
+    let mut placed: Vec<(Point3<f64>, f64)> = scene
+        .objects
+        .iter()
+        .filter(|o| !r.objects.contains(&o.name))
+        .map(|o| {
+            let p = Point3::from(o.world_from_object.translation.vector);
+            (p, 0.5 * o.size.x.hypot(o.size.y))
+        })
+        .collect();
+    for name in &r.objects {
+        let Some(idx) = scene.objects.iter().position(|o| &o.name == name) else {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [randomise].objects names '{name}', which is not an [[object]]"
+            )));
+        };
+        let size = scene.objects[idx].size;
+        let radius = 0.5 * size.x.hypot(size.y);
+        let mut done = false;
+        for _ in 0..PLACEMENT_TRIES {
+            let x = rng.random_range(region.min.x..=region.max.x);
+            let y = rng.random_range(region.min.y..=region.max.y);
+            let yaw = region.yaw.map_or(0.0, |[lo, hi]| {
+                if hi > lo {
+                    rng.random_range(lo..=hi)
+                } else {
+                    lo
+                }
+            });
+            // 2 mm above the top: resting, but not touching (contact would count as collision).
+            let centre = Point3::new(x, y, top + 0.5 * size.z + REST_GAP);
+            if placed
+                .iter()
+                .any(|(p, rr)| (p.xy() - centre.xy()).norm() < rr + radius + gap)
+            {
+                continue;
+            }
+            if ws.world().body_containing(&centre, 0.0).is_some() {
+                continue;
+            }
+            let ik_seed = rng.random::<u64>();
+            if solver
+                .solve(&centre, &IkOptions::default(), ik_seed)
+                .is_err()
+            {
+                continue;
+            }
+            let o = &mut scene.objects[idx];
+            o.world_from_object = Isometry3::from_parts(
+                Translation3::from(centre.coords),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+            );
+            o.on = Some(support.clone());
+            placed.push((centre, radius));
+            done = true;
+            break;
+        }
+        if !done {
+            return Err(TaskError::Placement {
+                seed,
+                object: name.clone(),
+                region: region.name.clone(),
+                tries: PLACEMENT_TRIES,
+                gap,
+            });
+        }
+    }
+    Ok(())
+}
