@@ -1,0 +1,79 @@
+//! The same plan whether the reachability graph runs in-process or behind a real reach-server
+//! (its service on 127.0.0.1:0, over gRPC).
+
+#![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
+
+use std::path::Path;
+use std::sync::Arc;
+
+use lgp::oracle::{Grpc, InProcess, ReachOracle};
+use lgp::plan::{PlanOptions, plan};
+use lgp::task::Task;
+use reach_server::Engine;
+use reach_server::store::MemoryStore;
+
+fn engine(task: &Task) -> Arc<Engine> {
+    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    Arc::new(engine)
+}
+
+#[test]
+fn in_process_and_grpc_give_the_same_plan() {
+    let scenario = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/pick_place.toml");
+    let task = Task::load(&scenario, 4).unwrap();
+
+    let local = InProcess::new(engine(&task));
+    let a = plan(
+        &task,
+        Some(&local as &dyn ReachOracle),
+        &PlanOptions::default(),
+    );
+
+    let served = engine(&task);
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    let server = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            reach_server::service::serve(served, listener, async move {
+                let _ = rx.await;
+            })
+            .await
+            .unwrap();
+        });
+    });
+    let addr = addr_rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .unwrap();
+    let remote =
+        Grpc::connect(&format!("http://{addr}"), Some(task.workspace.signature())).unwrap();
+    let b = plan(
+        &task,
+        Some(&remote as &dyn ReachOracle),
+        &PlanOptions::default(),
+    );
+    drop(remote);
+    tx.send(()).unwrap();
+    server.join().unwrap();
+
+    assert!(a.success, "{:?}", a.failure);
+    assert!(b.success, "{:?}", b.failure);
+    assert_eq!(a.actions, b.actions);
+    assert_eq!(a.metrics.heuristic_queries, b.metrics.heuristic_queries);
+    assert_eq!(a.metrics.library_hits, b.metrics.library_hits);
+    let (ta, tb) = (a.trajectory.unwrap(), b.trajectory.unwrap());
+    assert_eq!(ta.phase_starts, tb.phase_starts);
+    assert_eq!(ta.points.len(), tb.points.len());
+    for (p, q) in ta.points.iter().zip(&tb.points) {
+        for (x, y) in p.iter().zip(q) {
+            assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+        }
+    }
+}
