@@ -11,7 +11,7 @@
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use nalgebra::Point3;
 
@@ -516,9 +516,4 @@ fn summarise(v: &VecDeque<f64>) -> LatencySummary {
         p99_us: at(0.99),
         max_us: s[s.len() - 1],
     }
-}
-
-/// Duration helper for callers that hold a timeout instead of a deadline.
-pub fn deadline_after(timeout: Option<Duration>) -> Option<Instant> {
-    timeout.map(|t| Instant::now() + t)
 }
