@@ -71,6 +71,17 @@ pub trait ReachOracle: std::fmt::Debug {
     /// # Errors
     /// [`OracleError::NoPath`] when there is none.
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError>;
+
+    /// The graph's path between two given configurations (solved keyframes) whose end
+    /// effectors are at `start` and `goal`: the ends are joined to the graph as they are.
+    ///
+    /// # Errors
+    /// [`OracleError::BadQuestion`] for an unusable configuration, [`OracleError::NoPath`].
+    fn anchored_waypoints(
+        &self,
+        start: (&Point3<f64>, &[f64]),
+        goal: (&Point3<f64>, &[f64]),
+    ) -> Result<Waypoints, OracleError>;
 }
 
 /// The engine inside the planner.
@@ -95,7 +106,8 @@ fn engine_error(e: EngineError) -> OracleError {
     match e {
         EngineError::Query(q) => match q {
             reach_server::graph::QueryError::NotFinite { .. }
-            | reach_server::graph::QueryError::OutOfBounds { .. } => {
+            | reach_server::graph::QueryError::OutOfBounds { .. }
+            | reach_server::graph::QueryError::BadConfiguration { .. } => {
                 OracleError::BadQuestion(q.to_string())
             }
             reach_server::graph::QueryError::NotBuilt => OracleError::Service(q.to_string()),
@@ -124,6 +136,23 @@ impl ReachOracle for InProcess {
 
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
         let r = self.engine.query_path(start, goal).map_err(engine_error)?;
+        Ok(Waypoints {
+            configurations: r.path,
+            positions: r.positions,
+            cost: r.cost,
+            from_library: r.from_library,
+        })
+    }
+
+    fn anchored_waypoints(
+        &self,
+        start: (&Point3<f64>, &[f64]),
+        goal: (&Point3<f64>, &[f64]),
+    ) -> Result<Waypoints, OracleError> {
+        let r = self
+            .engine
+            .query_path_anchored(start.0, goal.0, Some(start.1), Some(goal.1))
+            .map_err(engine_error)?;
         Ok(Waypoints {
             configurations: r.path,
             positions: r.positions,
@@ -236,11 +265,35 @@ impl ReachOracle for Grpc {
     }
 
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
-        let mut request = tonic::Request::new(proto::QueryPathRequest {
+        self.path(proto::QueryPathRequest {
             workspace_signature: self.signature.clone(),
             start: Some((*start).into()),
             goal: Some((*goal).into()),
-        });
+            start_configuration: None,
+            goal_configuration: None,
+        })
+    }
+
+    fn anchored_waypoints(
+        &self,
+        start: (&Point3<f64>, &[f64]),
+        goal: (&Point3<f64>, &[f64]),
+    ) -> Result<Waypoints, OracleError> {
+        self.path(proto::QueryPathRequest {
+            workspace_signature: self.signature.clone(),
+            start: Some((*start.0).into()),
+            goal: Some((*goal.0).into()),
+            start_configuration: Some(proto::Configuration {
+                q: start.1.to_vec(),
+            }),
+            goal_configuration: Some(proto::Configuration { q: goal.1.to_vec() }),
+        })
+    }
+}
+
+impl Grpc {
+    fn path(&self, req: proto::QueryPathRequest) -> Result<Waypoints, OracleError> {
+        let mut request = tonic::Request::new(req);
         request.set_timeout(self.timeout);
         let mut client = self.client.clone();
         let r = self

@@ -13,7 +13,7 @@ use crate::oracle::ReachOracle;
 use crate::search::{Candidate, Mode, Search};
 use crate::task::Task;
 use crate::trajectory::{Attachment, PhaseGeometry, PlacedBody, Trajectory};
-use crate::verify::{self, VerifyOptions, VerifyReport};
+use crate::verify::{self, SegmentChecker, VerifyOptions, VerifyReport};
 
 /// Planner settings. `Default` gives the documented values.
 #[derive(Debug, Clone)]
@@ -69,6 +69,20 @@ pub struct Metrics {
     pub library_hits: usize,
     /// Candidates the geometric levels tried.
     pub candidates_tried: usize,
+    /// Symbolic nodes expanded.
+    pub expanded: usize,
+    /// Waypoint paths asked of the graph (level 3, phases whose straight line collides).
+    pub waypoint_queries: usize,
+    /// Phases whose straight line between keyframes was already collision-free.
+    pub straight_phases: usize,
+    /// Time in the symbolic search (including its reachability questions), seconds.
+    pub search_s: f64,
+    /// Time in keyframe optimisation (with its initial IK), seconds.
+    pub keyframes_s: f64,
+    /// Time in full-path optimisation (with waypoint questions), seconds.
+    pub path_s: f64,
+    /// Time in the verifier, seconds.
+    pub verify_s: f64,
 }
 
 /// Why planning failed (plan.json `failure`).
@@ -151,8 +165,13 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         }
     };
     let mut tried = 0;
+    let mut geo = GeometricStats::default();
+    let mut search_s = 0.0;
     while tried < options.max_candidates {
-        let candidate = match search.next_candidate() {
+        let t_search = Instant::now();
+        let next = search.next_candidate();
+        search_s += t_search.elapsed().as_secs_f64();
+        let candidate = match next {
             Ok(Some(c)) => c,
             Ok(None) => {
                 if out.failure.is_none() {
@@ -189,7 +208,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                 args: a.args.clone(),
             })
             .collect();
-        match geometric(task, &candidate, &q0, oracle, options) {
+        match geometric(task, &candidate, &q0, oracle, options, &mut geo) {
             Ok((traj, report)) => {
                 out.success = true;
                 out.failure = None;
@@ -212,6 +231,13 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         }
     }
     out.metrics.candidates_tried = tried;
+    out.metrics.search_s = search_s;
+    out.metrics.keyframes_s = geo.keyframes_s;
+    out.metrics.path_s = geo.path_s;
+    out.metrics.verify_s = geo.verify_s;
+    out.metrics.waypoint_queries = geo.waypoint_queries;
+    out.metrics.straight_phases = geo.straight_phases;
+    out.metrics.expanded = search.stats.expanded;
     finish(out, t0, Some(search.stats))
 }
 
@@ -238,7 +264,9 @@ fn geometric(
     q0: &[f64],
     oracle: Option<&dyn ReachOracle>,
     options: &PlanOptions,
+    stats: &mut GeometricStats,
 ) -> Result<(Trajectory, VerifyReport), GeometricFailure> {
+    let t_keyframes = Instant::now();
     let model = task.workspace.model();
     let world = task.workspace.world();
     let fail = |level: &str, idx: Option<usize>, reason: String| -> GeometricFailure {
@@ -252,24 +280,9 @@ fn geometric(
             None,
         ))
     };
-    // Level 3 is initialised from the graph's waypoints (rlgp): ask for them first, so that the
-    // keyframe guesses are the graph's own configurations at the targets and the waypoints join
-    // up with the keyframes.
     let mut state0 = FkState::new(model);
     state0.update(model, q0);
     let ee0 = state0.ee_position(model);
-    let mut graph_paths: Vec<Vec<Vec<f64>>> = Vec::with_capacity(c.targets.len());
-    for k in 0..c.targets.len() {
-        let from = if k == 0 { ee0 } else { c.targets[k - 1] };
-        let w = match oracle {
-            Some(o) => o
-                .waypoints(&from, &c.targets[k])
-                .map(|w| w.configurations)
-                .unwrap_or_default(),
-            None => Vec::new(),
-        };
-        graph_paths.push(w);
-    }
     // Initial guesses: IK (with the grasp axis) seeded by the previous guess, so consecutive
     // keyframes stand on the same side of a table unless the target demands otherwise. (Seeding
     // from the graph's configuration at the target was tried: the graph's endpoint solutions
@@ -401,7 +414,10 @@ fn geometric(
         };
         let what = idx.map_or_else(String::new, |k| format!("{}: ", c.actions[k]));
         fail("keyframes", idx, format!("{what}{e}"))
-    })?;
+    });
+    stats.keyframes_s += t_keyframes.elapsed().as_secs_f64();
+    let kf = kf?;
+    let t_path = Instant::now();
     // Phase geometry with the true grasps (from the solved pick keyframes).
     let mut state = FkState::new(model);
     let mut phases: Vec<PathPhase> = Vec::with_capacity(c.actions.len());
@@ -412,14 +428,21 @@ fn geometric(
         let skip = exempt(c, k);
         let skip: Vec<&str> = skip.iter().map(String::as_str).collect();
         let geometry = geometry_for(&objects, carried.as_ref(), &skip);
-        // The graph path's interior: its ends are the graph's own solutions at the two targets,
-        // which the solved keyframes replace.
-        let w = &graph_paths[k];
-        let waypoints = if w.len() > 2 {
-            w[1..w.len() - 1].to_vec()
+        let from_q = if k == 0 {
+            q0
         } else {
-            Vec::new()
+            &kf.configurations[k - 1]
         };
+        let from_ee = if k == 0 { ee0 } else { c.targets[k - 1] };
+        let waypoints = initial_waypoints(
+            task,
+            oracle,
+            &geometry,
+            (from_q, &kf.configurations[k]),
+            (&from_ee, &c.targets[k]),
+            &options.verify,
+            stats,
+        );
         phases.push(PathPhase {
             geometry: geometry.clone(),
             waypoints,
@@ -459,7 +482,8 @@ fn geometric(
         phases,
     };
     let mut solved = optim::optimise_path(&problem, &options.optim);
-    if solved.is_err() && problem.phases.iter().any(|p| !p.waypoints.is_empty()) {
+    let graph_initialised = problem.phases.iter().any(|p| !p.waypoints.is_empty());
+    if solved.is_err() && graph_initialised {
         // The graph's waypoints join the keyframes only approximately; when the path cannot be
         // made collision-free from them, try straight lines before giving up the candidate.
         tracing::info!("path from the graph's waypoints failed; retrying from straight lines");
@@ -475,8 +499,12 @@ fn geometric(
         };
         let what = idx.map_or_else(String::new, |k| format!("moving to {}: ", c.actions[k]));
         fail("path", idx, format!("{what}{e}"))
-    })?;
+    });
+    stats.path_s += t_path.elapsed().as_secs_f64();
+    let traj = traj?;
+    let t_verify = Instant::now();
     let report = verify::verify(model, world, &traj, &geometries, &options.verify);
+    stats.verify_s += t_verify.elapsed().as_secs_f64();
     if !report.ok {
         let first = report
             .issues
@@ -505,6 +533,86 @@ fn geometric(
         )));
     }
     Ok((traj, report))
+}
+
+/// Counters and timings of the geometric levels (plan.json `metrics`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct GeometricStats {
+    waypoint_queries: usize,
+    straight_phases: usize,
+    keyframes_s: f64,
+    path_s: f64,
+    verify_s: f64,
+}
+
+/// The initial path of one phase, from `q.0` to `q.1` (end-effector targets `ee`): nothing (a
+/// straight line) when the straight line is already collision-free; otherwise, in rlgp mode,
+/// the graph's waypoints between the two targets, shortcut greedily so the path leaves each
+/// point for the farthest later one it can reach in a straight line. The shortcut also joins
+/// the solved keyframes to the graph path where they can see it, instead of at the graph's own
+/// endpoint solutions, which may stand on another side of a table.
+fn initial_waypoints(
+    task: &Task,
+    oracle: Option<&dyn ReachOracle>,
+    geometry: &PhaseGeometry,
+    q: (&[f64], &[f64]),
+    ee: (&Point3<f64>, &Point3<f64>),
+    verify: &VerifyOptions,
+    stats: &mut GeometricStats,
+) -> Vec<Vec<f64>> {
+    let model = task.workspace.model();
+    let mut checker = SegmentChecker::new(model, task.workspace.world(), geometry, verify);
+    if checker.free(q.0, q.1) {
+        stats.straight_phases += 1;
+        return Vec::new();
+    }
+    let Some(oracle) = oracle else {
+        return Vec::new();
+    };
+    stats.waypoint_queries += 1;
+    let t = Instant::now();
+    // Anchored at the solved keyframes (yaw wrapped into the graph's range).
+    let wrap = |q: &[f64]| {
+        let mut q = q.to_vec();
+        q[2] = robots::model::wrap_angle(q[2]);
+        q
+    };
+    let (qa, qb) = (wrap(q.0), wrap(q.1));
+    let w = match oracle.anchored_waypoints((ee.0, &qa), (ee.1, &qb)) {
+        Ok(w) => w.configurations,
+        Err(e) => {
+            tracing::info!("no graph waypoints for this phase ({e}); starting from a line");
+            return Vec::new();
+        }
+    };
+    if w.len() <= 2 {
+        return Vec::new();
+    }
+    let mut nodes: Vec<Vec<f64>> = Vec::with_capacity(w.len());
+    nodes.push(q.0.to_vec());
+    nodes.extend_from_slice(&w[1..w.len() - 1]);
+    nodes.push(q.1.to_vec());
+    let last = nodes.len() - 1;
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < last {
+        let j = (i + 1..=last)
+            .rev()
+            .find(|&j| checker.free(&nodes[i], &nodes[j]))
+            .unwrap_or(i + 1);
+        if j < last {
+            out.push(nodes[j].clone());
+        }
+        i = j;
+    }
+    tracing::debug!(
+        graph = w.len(),
+        kept = out.len(),
+        checked = checker.checked_states(),
+        seconds = t.elapsed().as_secs_f64(),
+        "graph waypoints shortcut"
+    );
+    out
 }
 
 /// Objects exempt from collisions in the phase that ends at action `k`: the object action `k`

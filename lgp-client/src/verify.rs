@@ -285,6 +285,100 @@ pub fn verify(
     v.finish()
 }
 
+/// A fast yes/no check of straight joint-space segments against one phase's geometry, at the
+/// verifier's resolution (the same interpolation and end-effector bound as [`verify`]). States
+/// are checked coarse to fine (bisection order) and the check stops at the first failure, so a
+/// colliding segment is usually rejected after a few states. The planner uses it to choose
+/// initial paths; success is still only what [`verify`] says of the final trajectory.
+pub struct SegmentChecker<'m> {
+    v: Verifier<'m>,
+    ctx: PhaseContext,
+}
+
+impl fmt::Debug for SegmentChecker<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SegmentChecker")
+            .field("phase", &self.ctx.phase)
+            .field("checked", &self.v.checked)
+            .finish()
+    }
+}
+
+impl<'m> SegmentChecker<'m> {
+    /// A checker for the static `world` plus `geometry` (placed bodies, carried object).
+    pub fn new(
+        model: &'m RobotModel,
+        world: &CollisionWorld,
+        geometry: &PhaseGeometry,
+        options: &VerifyOptions,
+    ) -> SegmentChecker<'m> {
+        let mut v = Verifier::new(model, options);
+        let ctx = v.phase_context(world, geometry, 0, 0, [0.0, 0.0]);
+        SegmentChecker { v, ctx }
+    }
+
+    /// States checked so far.
+    pub fn checked_states(&self) -> usize {
+        self.v.checked
+    }
+
+    /// Whether every state along `a -> b` (ends included) is within the joint limits and free
+    /// of collisions. Malformed input (wrong length, non-finite values) is not free.
+    pub fn free(&mut self, a: &[f64], b: &[f64]) -> bool {
+        let model = self.v.model;
+        if model.check_configuration(a).is_err() || model.check_configuration(b).is_err() {
+            return false;
+        }
+        let Ok(ts) = self.v.segment_samples(a, b, self.ctx.attached.as_ref()) else {
+            return false;
+        };
+        // Bisection order over the sample indices: ends first, then midpoints of ever finer
+        // intervals.
+        let n = ts.len();
+        let mut order = Vec::with_capacity(n);
+        order.push(0);
+        if n > 1 {
+            order.push(n - 1);
+        }
+        let mut queue = std::collections::VecDeque::from([(0usize, n.saturating_sub(1))]);
+        while let Some((lo, hi)) = queue.pop_front() {
+            if hi <= lo + 1 {
+                continue;
+            }
+            let mid = usize::midpoint(lo, hi);
+            order.push(mid);
+            queue.push_back((lo, mid));
+            queue.push_back((mid, hi));
+        }
+        order.into_iter().all(|i| {
+            let q = self.v.interpolate(a, b, ts[i]);
+            self.state_free(&q)
+        })
+    }
+
+    fn state_free(&mut self, q: &[f64]) -> bool {
+        let v = &mut self.v;
+        v.checked += 1;
+        if !v.model.limit_violations(q).is_empty() {
+            return false;
+        }
+        v.state.update(v.model, q);
+        if first_collision(v.model, &mut v.state, &self.ctx.world).is_some() {
+            return false;
+        }
+        if let (Some(proxy), Some(att)) = (&mut self.ctx.proxy, &self.ctx.attached) {
+            let pose = v.state.ee_pose(v.model) * att.ee_from_object;
+            if !proxy
+                .colliding_bodies(&pose, &self.ctx.world, &mut v.scratch)
+                .is_empty()
+            {
+                return false;
+            }
+        }
+        true
+    }
+}
+
 /// Problems that make the trajectory impossible to walk phase by phase.
 fn structural_problems(
     model: &RobotModel,

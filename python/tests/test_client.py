@@ -93,6 +93,27 @@ def test_path_forward_then_reverse_from_library(
     assert again.from_library and again.cost == pytest.approx(first.cost)
 
 
+def test_path_anchored_at_given_configurations(
+    client: rlgp.ReachClient, connected_pair: tuple
+) -> None:
+    a, b, first = connected_pair
+    qa, qb = first.configurations[0], first.configurations[-1]
+    anchored = client.path(a, b, start_configuration=qa, goal_configuration=list(qb))
+    assert not anchored.from_library
+    assert np.allclose(anchored.configurations[0], qa)
+    assert np.allclose(anchored.configurations[-1], qb)
+    # A configuration that does not put the end effector at its point is refused, by name.
+    far = np.array(qa)
+    far[0] += 0.5
+    with pytest.raises(rlgp.InvalidArgument) as e:
+        client.path(a, b, start_configuration=far)
+    assert "start_configuration" in e.value.message and "from the point" in e.value.message
+    with pytest.raises(rlgp.InvalidArgument):
+        client.path(a, b, goal_configuration=qb[:3])
+    with pytest.raises(rlgp.InvalidArgument):
+        client.path(a, b, goal_configuration=[[1.0, 2.0]])
+
+
 def test_path_unreachable_is_not_found(client: rlgp.ReachClient, connected_pair: tuple) -> None:
     a, _, _ = connected_pair
     with pytest.raises(rlgp.NotFound) as e:

@@ -299,6 +299,7 @@ fn path_request(s: &Point3<f64>, g: &Point3<f64>) -> QueryPathRequest {
         workspace_signature: String::new(),
         start: Some((*s).into()),
         goal: Some((*g).into()),
+        ..Default::default()
     }
 }
 

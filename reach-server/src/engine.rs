@@ -303,6 +303,44 @@ impl Engine {
         })
     }
 
+    /// A path between two given end configurations (a planner's keyframes) through the graph:
+    /// [`ReachGraph::query_anchored`]. The library is neither asked nor written: its entries
+    /// are keyed by positions and their ends are the graph's own solutions, not these.
+    ///
+    /// # Errors
+    /// As [`Engine::query_path`], and [`QueryError::BadConfiguration`] for an unusable anchor.
+    ///
+    /// [`QueryError::BadConfiguration`]: crate::graph::QueryError::BadConfiguration
+    pub fn query_path_anchored(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+    ) -> Result<PathResult, EngineError> {
+        let params = self.ws.params();
+        graph::check_point(params, "start", start)?;
+        graph::check_point(params, "goal", goal)?;
+        let t0 = Instant::now();
+        self.queries.fetch_add(1, Ordering::Relaxed);
+        let mut g = self.lock_graph();
+        let answer = g.query_anchored(start, goal, start_q, goal_q);
+        self.refresh(&g);
+        drop(g);
+        self.dirty.store(true, Ordering::Relaxed);
+        let answer = answer.inspect_err(|_| {
+            self.failures.fetch_add(1, Ordering::Relaxed);
+        })?;
+        self.record(t0, false);
+        Ok(PathResult {
+            path: answer.path,
+            positions: answer.positions,
+            cost: answer.cost,
+            from_library: false,
+            repairs: answer.repairs,
+        })
+    }
+
     /// The library's answer to `start -> goal`, if it holds one: validation and one store
     /// lookup, never the graph, so it is cheap enough to call on an async thread before handing
     /// a miss to [`Engine::query_path`] on a blocking thread. Counts as a query when it hits.

@@ -45,6 +45,8 @@ const REJOIN_PAIRS: usize = 12;
 
 /// Two positions closer than this (metres) are the same node: a query endpoint reuses it.
 pub const SAME_NODE_DISTANCE: f64 = 1e-3;
+/// How far (metres) an anchor configuration's end effector may be from its point.
+pub const ANCHOR_TOLERANCE: f64 = 0.01;
 
 /// How a node came into the graph.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -230,6 +232,14 @@ pub enum QueryError {
     /// The graph has not been built yet.
     #[error("the reachability graph is not built yet: call BuildGraph first")]
     NotBuilt,
+    /// A given end configuration cannot anchor the path.
+    #[error("{field} cannot anchor the path: {reason}")]
+    BadConfiguration {
+        /// `start_configuration` or `goal_configuration`.
+        field: String,
+        /// Why.
+        reason: String,
+    },
 }
 
 /// Why a build or a snapshot restore failed.
@@ -545,16 +555,39 @@ impl ReachGraph {
         start: &Point3<f64>,
         goal: &Point3<f64>,
     ) -> Result<PathAnswer, QueryError> {
+        self.query_anchored(start, goal, None, None)
+    }
+
+    /// [`Self::query`] with the path's end configurations given (a planner's solved keyframes):
+    /// an anchored end is joined to the graph as it is, instead of by a fresh IK solution that
+    /// may stand anywhere round the point. An anchor must put the end effector within
+    /// [`ANCHOR_TOLERANCE`] of its point, respect the joint limits and be collision-free.
+    ///
+    /// # Errors
+    /// As [`Self::query`], and [`QueryError::BadConfiguration`] for an unusable anchor.
+    pub fn query_anchored(
+        &mut self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+    ) -> Result<PathAnswer, QueryError> {
         self.check_point("start", start)?;
         self.check_point("goal", goal)?;
+        if let Some(q) = start_q {
+            self.check_anchor("start_configuration", start, q)?;
+        }
+        if let Some(q) = goal_q {
+            self.check_anchor("goal_configuration", goal, q)?;
+        }
         if !self.built {
             return Err(QueryError::NotBuilt);
         }
         self.counters.queries += 1;
         let mut rng = SmallRng::seed_from_u64(query_seed(self.ws.params().seed, start, goal));
         let mut repairs = Repairs::default();
-        let s = self.attach(start, "start", &mut rng, &mut repairs)?;
-        let g = self.attach(goal, "goal", &mut rng, &mut repairs)?;
+        let s = self.attach(start, start_q, "start", &mut rng, &mut repairs)?;
+        let g = self.attach(goal, goal_q, "goal", &mut rng, &mut repairs)?;
         let max_rounds = self.ws.params().max_replans + 1;
         for round in 0..max_rounds {
             if round > 0 {
@@ -929,15 +962,61 @@ impl ReachGraph {
 
     /// Adds the query endpoint at `x` (reusing a node within [`SAME_NODE_DISTANCE`]) and makes
     /// sure it connects to the graph, enhancing around it when it cannot.
+    /// Whether `q` can anchor the end of a path at `x` (see [`Self::query_anchored`]).
+    fn check_anchor(&mut self, field: &str, x: &Point3<f64>, q: &[f64]) -> Result<(), QueryError> {
+        let model = self.ws.model();
+        let bad = |reason: String| QueryError::BadConfiguration {
+            field: field.to_string(),
+            reason,
+        };
+        model.check_configuration(q).map_err(bad)?;
+        if let Some((joint, value, limit)) = model.limit_violations(q).into_iter().next() {
+            return Err(bad(format!(
+                "joint {joint} = {value:.4} is outside its limits [{:.4}, {:.4}]",
+                limit.lower, limit.upper
+            )));
+        }
+        self.state.update(model, q);
+        let ee = self.state.ee_position(model);
+        let off = (ee - x).norm();
+        if off > ANCHOR_TOLERANCE {
+            return Err(bad(format!(
+                "it puts the end effector at ({:.3}, {:.3}, {:.3}), {off:.3} m from the point \
+                 (at most {ANCHOR_TOLERANCE} m)",
+                ee.x, ee.y, ee.z
+            )));
+        }
+        if let Some(c) = robots::collision::first_collision(model, &mut self.state, self.ws.world())
+        {
+            return Err(bad(format!("it is in collision: {c}")));
+        }
+        Ok(())
+    }
+
     fn attach(
         &mut self,
         x: &Point3<f64>,
+        anchor: Option<&[f64]>,
         field: &str,
         rng: &mut SmallRng,
         repairs: &mut Repairs,
     ) -> Result<NodeIndex, QueryError> {
         let nearest = self.tree.nearest_one::<SquaredEuclidean>(&[x.x, x.y, x.z]);
         let near = self.index.get(&(nearest.item as u32)).copied();
+        if let Some(q) = anchor {
+            let i = self.add_node(*x, q.to_vec(), 0.0, NodeOrigin::Endpoint);
+            if self.connect(i, &[], repairs) || self.enhance(i, Enhance::Bridge, rng, repairs) {
+                return Ok(i);
+            }
+            self.remove_node(i, false);
+            return Err(QueryError::NoPath {
+                reason: format!(
+                    "every motion from the given {field} configuration to its {} nearest nodes \
+                     collides and no enhancement sample around it connects",
+                    self.ws.params().k_max
+                ),
+            });
+        }
         if let Some(j) = near
             && nearest.distance.sqrt() <= SAME_NODE_DISTANCE
             && self.graph.neighbors(j).next().is_some()
@@ -1278,8 +1357,9 @@ fn query_seed(seed: u64, a: &Point3<f64>, b: &Point3<f64>) -> u64 {
     u64::from_le_bytes(out)
 }
 
-/// Dijkstra (petgraph) from `s` to `t` over edge costs, then the path read back from the scores.
-/// Returns the node sequence and its cost, or `None` when `t` cannot be reached.
+/// Cheapest path from `s` to `t` over edge costs (petgraph's A* with a zero heuristic, i.e.
+/// Dijkstra stopping at `t`). Returns the node sequence and its cost, or `None` when `t` cannot
+/// be reached.
 pub fn shortest_path<N>(
     graph: &StableUnGraph<N, Edge>,
     s: NodeIndex,
@@ -1288,39 +1368,11 @@ pub fn shortest_path<N>(
     if s == t {
         return Some((vec![s], 0.0));
     }
-    let scores = petgraph::algo::dijkstra(graph, s, Some(t), |e| e.weight().cost);
-    let total = *scores.get(&t)?;
-    let mut path = vec![t];
-    let mut cur = t;
-    while cur != s {
-        let here = scores[&cur];
-        let mut prev: Option<(f64, NodeIndex)> = None;
-        for e in graph.edges(cur) {
-            let other = if e.source() == cur {
-                e.target()
-            } else {
-                e.source()
-            };
-            let Some(&d) = scores.get(&other) else {
-                continue;
-            };
-            let via = d + e.weight().cost;
-            if d < here
-                && (via - here).abs() <= 1e-9 * here.max(1.0)
-                && prev.is_none_or(|(pd, _)| d < pd)
-            {
-                prev = Some((d, other));
-            }
-        }
-        let (_, p) = prev?;
-        path.push(p);
-        cur = p;
-        if path.len() > graph.node_count() + 1 {
-            return None;
-        }
-    }
-    path.reverse();
-    Some((path, total))
+    // A* with a zero heuristic is Dijkstra that also returns the path; unlike walking back
+    // over Dijkstra's scores it copes with zero-cost edges (an anchored endpoint at the very
+    // configuration of an existing node).
+    petgraph::algo::astar(graph, s, |n| n == t, |e| e.weight().cost, |_| 0.0)
+        .map(|(total, path)| (path, total))
 }
 
 #[cfg(test)]
@@ -1356,7 +1408,11 @@ mod tests {
         #[test]
         fn dijkstra_matches_brute_force(
             n in 2usize..12,
-            raw in proptest::collection::vec((0usize..12, 0usize..12, 0.01f64..10.0), 0..40),
+            // Zero costs included: an anchored endpoint at an existing node's configuration.
+            raw in proptest::collection::vec(
+                (0usize..12, 0usize..12, prop_oneof![Just(0.0), 0.01f64..10.0]),
+                0..40,
+            ),
             removals in proptest::collection::vec(0usize..12, 0..3),
             s in 0usize..12,
             t in 0usize..12,

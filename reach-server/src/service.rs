@@ -205,9 +205,9 @@ fn not_built() -> Status {
 pub fn engine_status(e: &EngineError) -> Status {
     match e {
         EngineError::Query(q) => match q {
-            QueryError::NotFinite { .. } | QueryError::OutOfBounds { .. } => {
-                Status::invalid_argument(q.to_string())
-            }
+            QueryError::NotFinite { .. }
+            | QueryError::OutOfBounds { .. }
+            | QueryError::BadConfiguration { .. } => Status::invalid_argument(q.to_string()),
             QueryError::Unreachable { .. } | QueryError::NoPath { .. } => {
                 Status::not_found(q.to_string())
             }
@@ -327,6 +327,18 @@ impl ReachService {
             return Err(Status::deadline_exceeded(
                 "deadline exceeded before the query started",
             ));
+        }
+        let anchor = |c: Option<proto::Configuration>| c.map(|c| c.q).filter(|q| !q.is_empty());
+        let start_q = anchor(req.start_configuration);
+        let goal_q = anchor(req.goal_configuration);
+        if start_q.is_some() || goal_q.is_some() {
+            let engine = Arc::clone(&self.engine);
+            let result = blocking("QueryPath", move || {
+                engine.query_path_anchored(&start, &goal, start_q.as_deref(), goal_q.as_deref())
+            })
+            .await?
+            .map_err(|e| engine_status(&e))?;
+            return Ok(result.into());
         }
         // A library hit is a few microseconds: answer it here. A miss needs the graph (IK and
         // collision checks, milliseconds) and goes to the blocking pool.

@@ -344,3 +344,42 @@ fn engine_restart_restores_graph_and_library() {
     assert!(store.get_path(ws2.signature(), &key).unwrap().is_none());
     assert!(store.get_path(ws.signature(), &key).unwrap().is_some());
 }
+
+#[test]
+fn anchored_query_runs_between_the_given_configurations() {
+    let ws = workspace(WALLED);
+    let mut g = built(&ws);
+    let model = ws.model();
+    let (a, b) = (Point3::new(1.4, 0.8, 0.75), Point3::new(1.4, -0.8, 0.75));
+    let plain = g.query(&a, &b).unwrap();
+    assert!(plain.path.len() >= 4, "{} configurations", plain.path.len());
+    // Anchor at interior configurations of that answer, at their exact node positions: far
+    // apart, and neighbours.
+    let at = |k: usize| Point3::from(plain.positions[k]);
+    for (i, j) in [(1, plain.path.len() - 2), (1, 2)] {
+        let anchored = g
+            .query_anchored(&at(i), &at(j), Some(&plain.path[i]), Some(&plain.path[j]))
+            .unwrap_or_else(|e| panic!("{i} -> {j}: {e}"));
+        assert_eq!(anchored.path.first(), Some(&plain.path[i]));
+        assert_eq!(anchored.path.last(), Some(&plain.path[j]));
+        dense_check(model, &ws, &anchored.path).unwrap();
+    }
+    let (i, j) = (1, plain.path.len() - 2);
+    let (pa, pb) = (at(i), at(j));
+    // Anchors that cannot be used say which and why.
+    let mut off = plain.path[i].clone();
+    off[0] += 0.3;
+    let e = g.query_anchored(&pa, &pb, Some(&off), None).unwrap_err();
+    assert!(
+        matches!(&e, QueryError::BadConfiguration { field, reason }
+            if field == "start_configuration" && reason.contains("from the point")),
+        "{e}"
+    );
+    let short = vec![0.0; 3];
+    let e = g.query_anchored(&pa, &pb, None, Some(&short)).unwrap_err();
+    assert!(e.to_string().contains("goal_configuration"), "{e}");
+    let mut wild = plain.path[j].clone();
+    wild[5] = 1e3;
+    let e = g.query_anchored(&pa, &pb, None, Some(&wild)).unwrap_err();
+    assert!(e.to_string().contains("limits"), "{e}");
+}

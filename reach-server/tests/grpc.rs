@@ -19,8 +19,9 @@ use common::{Server, connect, health, p3, wait_serving};
 use reach_server::Workspace;
 use reach_server::proto::reachability_client::ReachabilityClient;
 use reach_server::proto::{
-    BuildGraphRequest, BuildProgress, GetGraphRequest, GetStatsRequest, GetWorkspaceRequest, Graph,
-    Point3, PointPair, QueryHeuristicRequest, QueryPathRequest, QueryPathResponse,
+    BuildGraphRequest, BuildProgress, Configuration, GetGraphRequest, GetStatsRequest,
+    GetWorkspaceRequest, Graph, Point3, PointPair, QueryHeuristicRequest, QueryPathRequest,
+    QueryPathResponse,
 };
 use reach_server::service::{MAX_HEURISTIC_PAIRS, SERVICE_NAME};
 use reach_server::store::{SledStore, Store as _};
@@ -113,6 +114,8 @@ fn ask(start: Option<Point3>, goal: Option<Point3>) -> QueryPathRequest {
     QueryPathRequest {
         workspace_signature: String::new(),
         start,
+        start_configuration: None,
+        goal_configuration: None,
         goal,
     }
 }
@@ -815,6 +818,75 @@ async fn returned_paths_pass_a_dense_check() {
                 ));
             }
         }
+        // Anchored questions: the path runs between exactly the given configurations (here the
+        // second and last-but-one of an earlier answer) and passes the same dense check. Later
+        // repairs may have cut an earlier answer's nodes off, so each anchored question follows
+        // a plain one between the same points that shows they are still connected.
+        let mut anchored_answers = 0;
+        for (i, (_, r)) in found
+            .iter()
+            .enumerate()
+            .filter(|(_, (_, r))| r.path.len() >= 4)
+        {
+            let path = configs(r);
+            let pos = positions(r);
+            let (a, b) = (1, path.len() - 2);
+            if client
+                .query_path(ask(p3(pos[a]), p3(pos[b])))
+                .await
+                .is_err()
+            {
+                continue;
+            }
+            anchored_answers += 1;
+            let anchored = client
+                .query_path(QueryPathRequest {
+                    workspace_signature: String::new(),
+                    start: p3(pos[a]),
+                    goal: p3(pos[b]),
+                    start_configuration: Some(Configuration { q: path[a].clone() }),
+                    goal_configuration: Some(Configuration { q: path[b].clone() }),
+                })
+                .await
+                .expect("anchored QueryPath")
+                .into_inner();
+            assert!(
+                !anchored.from_library,
+                "anchored questions bypass the library"
+            );
+            let got = configs(&anchored);
+            assert_eq!(
+                got.first(),
+                Some(&path[a]),
+                "pair {i}: starts at the anchor"
+            );
+            assert_eq!(got.last(), Some(&path[b]), "pair {i}: ends at the anchor");
+            if let Err(e) = dense_check(&model, &world, &got) {
+                failures.push(format!("anchored pair {i}: {e}"));
+            }
+            // An anchor that misses its point is refused, naming the field.
+            let mut off = path[a].clone();
+            off[0] += 0.3;
+            let refused = client
+                .query_path(QueryPathRequest {
+                    workspace_signature: String::new(),
+                    start: p3(pos[a]),
+                    goal: p3(pos[b]),
+                    start_configuration: Some(Configuration { q: off }),
+                    goal_configuration: None,
+                })
+                .await
+                .expect_err("an anchor 0.3 m off its point");
+            assert_eq!(refused.code(), Code::InvalidArgument, "{refused:?}");
+            assert!(
+                refused.message().contains("start_configuration"),
+                "{refused:?}"
+            );
+        }
+        assert!(
+            anchored_answers >= 3,
+            "only {anchored_answers} anchored questions ran"
+        );
         assert!(
             failures.is_empty(),
             "returned paths fail the dense check:\n{}",

@@ -79,6 +79,8 @@ async fn smoke() {
             workspace_signature: String::new(),
             start: p3(centre),
             goal: p3(centre),
+            start_configuration: None,
+            goal_configuration: None,
         })
         .await
         .expect_err("not built yet");
@@ -147,6 +149,8 @@ async fn smoke() {
                 workspace_signature: ws.signature.clone(),
                 start: graph.nodes[i].position,
                 goal: graph.nodes[j].position,
+                start_configuration: None,
+                goal_configuration: None,
             };
             match client.query_path(ask.clone()).await {
                 Ok(r) => {
@@ -203,6 +207,7 @@ async fn smoke() {
             workspace_signature: String::new(),
             start: p3([f64::NAN, 0.0, 1.0]),
             goal: b,
+            ..Default::default()
         })
         .await
         .expect_err("NaN start");
@@ -213,6 +218,7 @@ async fn smoke() {
             workspace_signature: String::new(),
             start: a,
             goal: None,
+            ..Default::default()
         })
         .await
         .expect_err("missing goal");

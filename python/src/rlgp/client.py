@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from types import EllipsisType
 from typing import Any, TypeVar, Union
 
@@ -75,6 +75,20 @@ def _point(p: PointLike | None, name: str) -> pb.Point3 | None:
         )
     x, y, z = a.tolist()
     return pb.Point3(x=x, y=y, z=z)
+
+
+def _configuration(q: Sequence[float], name: str) -> list[float]:
+    """Joint values as a flat list of floats (lengths and limits are the server's to check)."""
+    try:
+        a = np.asarray(q, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise InvalidArgument("INVALID_ARGUMENT", f"{name} must be numbers: {e}") from None
+    if a.ndim != 1 or a.size == 0:
+        raise InvalidArgument(
+            "INVALID_ARGUMENT",
+            f"{name} must be a non-empty list of joint values, got shape {a.shape}",
+        )
+    return [float(v) for v in a]
 
 
 def _xyz(p: pb.Point3) -> list[float]:
@@ -235,15 +249,31 @@ class ReachClient:
         goal: PointLike,
         signature: str | None = None,
         *,
+        start_configuration: Sequence[float] | None = None,
+        goal_configuration: Sequence[float] | None = None,
         timeout: Timeout = ...,
     ) -> Path:
         """The cheapest collision-free path from ``start`` to ``goal`` (end-effector positions).
+
+        ``start_configuration`` / ``goal_configuration`` (joint values in the workspace's
+        ``joint_names`` order) anchor the path's ends at given configurations, e.g. a planner's
+        keyframes; the server checks that each puts the end effector within 1 cm of its point,
+        respects the limits and is collision-free (else :class:`InvalidArgument`). Anchored
+        questions bypass the solution library.
         Raises :class:`NotFound` when a point is unreachable or no path exists."""
         request = pb.QueryPathRequest(
             workspace_signature=self._sig(signature),
             start=_point(start, "start"),
             goal=_point(goal, "goal"),
         )
+        if start_configuration is not None:
+            request.start_configuration.q.extend(
+                _configuration(start_configuration, "start_configuration")
+            )
+        if goal_configuration is not None:
+            request.goal_configuration.q.extend(
+                _configuration(goal_configuration, "goal_configuration")
+            )
         r = self._call(self._stub.QueryPath, request, timeout)
         return Path(
             configurations=_matrix([list(c.q) for c in r.path]),

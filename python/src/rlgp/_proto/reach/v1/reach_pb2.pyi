@@ -138,14 +138,18 @@ class BuildProgress(_message.Message):
     def __init__(self, validated: _Optional[int] = ..., rejected: _Optional[int] = ..., target: _Optional[int] = ..., elapsed_s: _Optional[float] = ..., done: _Optional[bool] = ..., node_count: _Optional[int] = ..., edge_count: _Optional[int] = ...) -> None: ...
 
 class QueryPathRequest(_message.Message):
-    __slots__ = ("workspace_signature", "start", "goal")
+    __slots__ = ("workspace_signature", "start", "goal", "start_configuration", "goal_configuration")
     WORKSPACE_SIGNATURE_FIELD_NUMBER: _ClassVar[int]
     START_FIELD_NUMBER: _ClassVar[int]
     GOAL_FIELD_NUMBER: _ClassVar[int]
+    START_CONFIGURATION_FIELD_NUMBER: _ClassVar[int]
+    GOAL_CONFIGURATION_FIELD_NUMBER: _ClassVar[int]
     workspace_signature: str
     start: Point3
     goal: Point3
-    def __init__(self, workspace_signature: _Optional[str] = ..., start: _Optional[_Union[Point3, _Mapping]] = ..., goal: _Optional[_Union[Point3, _Mapping]] = ...) -> None: ...
+    start_configuration: Configuration
+    goal_configuration: Configuration
+    def __init__(self, workspace_signature: _Optional[str] = ..., start: _Optional[_Union[Point3, _Mapping]] = ..., goal: _Optional[_Union[Point3, _Mapping]] = ..., start_configuration: _Optional[_Union[Configuration, _Mapping]] = ..., goal_configuration: _Optional[_Union[Configuration, _Mapping]] = ...) -> None: ...
 
 class Repairs(_message.Message):
     __slots__ = ("edges_checked", "edges_removed", "nodes_enhanced", "replans")
