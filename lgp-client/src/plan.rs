@@ -22,6 +22,9 @@ pub struct PlanOptions {
     pub mode: Mode,
     /// Candidates (action sequences) tried by the geometric levels before giving up (default 8).
     pub max_candidates: usize,
+    /// Retries of a candidate whose keyframes or path fail, each with a fresh stance for the
+    /// failing keyframe (default 3).
+    pub keyframe_restarts: usize,
     /// Symbolic nodes expanded at most (default 20 000).
     pub max_expansions: usize,
     /// Accepted end-effector distance to an action's target, metres (default 0.003).
@@ -37,6 +40,7 @@ impl Default for PlanOptions {
         PlanOptions {
             mode: Mode::Rlgp,
             max_candidates: 8,
+            keyframe_restarts: 3,
             max_expansions: 20_000,
             target_tolerance: 0.003,
             optim: OptimOptions::default(),
@@ -71,6 +75,8 @@ pub struct Metrics {
     pub candidates_tried: usize,
     /// Symbolic nodes expanded.
     pub expanded: usize,
+    /// Candidate retries with a fresh stance for a failing keyframe.
+    pub restarts: usize,
     /// Waypoint paths asked of the graph (level 3, phases whose straight line collides).
     pub waypoint_queries: usize,
     /// Phases whose straight line between keyframes was already collision-free.
@@ -236,6 +242,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     out.metrics.path_s = geo.path_s;
     out.metrics.verify_s = geo.verify_s;
     out.metrics.waypoint_queries = geo.waypoint_queries;
+    out.metrics.restarts = geo.restarts;
     out.metrics.straight_phases = geo.straight_phases;
     out.metrics.expanded = search.stats.expanded;
     finish(out, t0, Some(search.stats))
@@ -257,7 +264,11 @@ fn finish(mut out: Plan, t0: Instant, stats: Option<crate::search::SearchStats>)
 
 type GeometricFailure = Box<(Failure, Option<Trajectory>, Option<VerifyReport>)>;
 
-/// Levels 2 and 3 for one candidate, then verification and the goal check.
+/// Levels 2 and 3 for one candidate, then verification and the goal check. When the keyframes
+/// or the path fail at action `f`, or the verifier rejects phase `f`, the candidate is retried up to
+/// [`PlanOptions::keyframe_restarts`] times with a fresh stance for keyframe `f`: its IK guess
+/// starts from a random heading round the target instead of from the previous keyframe (a
+/// local optimiser that starts beside the wrong table edge stays there).
 fn geometric(
     task: &Task,
     c: &Candidate,
@@ -265,6 +276,44 @@ fn geometric(
     oracle: Option<&dyn ReachOracle>,
     options: &PlanOptions,
     stats: &mut GeometricStats,
+) -> Result<(Trajectory, VerifyReport), GeometricFailure> {
+    let mut restart = None;
+    let mut attempt = 0;
+    loop {
+        let failure = match geometric_once(task, c, q0, oracle, options, stats, restart) {
+            Ok(done) => return Ok(done),
+            Err(f) => f,
+        };
+        let level = failure.0.level.as_str();
+        let retry =
+            matches!(level, "keyframes" | "path" | "verify") && attempt < options.keyframe_restarts;
+        if !retry {
+            return Err(failure);
+        }
+        attempt += 1;
+        stats.restarts += 1;
+        let at = failure.0.action_index.unwrap_or(0);
+        tracing::info!(
+            attempt,
+            keyframe = at,
+            "{} failed ({}); retrying with a fresh stance for keyframe {at}",
+            level,
+            failure.0.reason
+        );
+        restart = Some((at, attempt as u64));
+    }
+}
+
+/// One attempt of [`geometric`]; `restart = Some((k, n))` seeds keyframe `k`'s IK guess from a
+/// random stance (attempt `n`) instead of from the previous keyframe.
+fn geometric_once(
+    task: &Task,
+    c: &Candidate,
+    q0: &[f64],
+    oracle: Option<&dyn ReachOracle>,
+    options: &PlanOptions,
+    stats: &mut GeometricStats,
+    restart: Option<(usize, u64)>,
 ) -> Result<(Trajectory, VerifyReport), GeometricFailure> {
     let t_keyframes = Instant::now();
     let model = task.workspace.model();
@@ -291,8 +340,9 @@ fn geometric(
     let mut prev = q0.to_vec();
     let mut solver = IkSolver::new(model, world);
     for (k, t) in c.targets.iter().enumerate() {
+        let fresh = restart.is_some_and(|(f, _)| f == k);
         let opts = IkOptions {
-            seed_configuration: Some(prev.clone()),
+            seed_configuration: (!fresh).then(|| prev.clone()),
             alignment: task
                 .grasp
                 .map(|(axis, tolerance)| robots::ik::AxisAlignment {
@@ -302,7 +352,8 @@ fn geometric(
                 }),
             ..IkOptions::default()
         };
-        match solver.solve(t, &opts, k as u64) {
+        let ik_seed = (k as u64) ^ restart.map_or(0, |(_, n)| n.wrapping_mul(0x9e37_79b9));
+        match solver.solve(t, &opts, ik_seed) {
             Ok(s) => {
                 prev = s.q.clone();
                 guesses.push(s.q);
@@ -538,6 +589,7 @@ fn geometric(
 /// Counters and timings of the geometric levels (plan.json `metrics`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct GeometricStats {
+    restarts: usize,
     waypoint_queries: usize,
     straight_phases: usize,
     keyframes_s: f64,

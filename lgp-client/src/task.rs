@@ -138,16 +138,6 @@ impl Task {
             )));
         };
         let domain = pddl::load_domain(base.join(&task.domain))?;
-        let mut scene = workspace.scene().clone();
-        if let Some(r) = &raw.randomise {
-            randomise(&workspace, &mut scene, r, seed, &origin)?;
-        }
-        let problem_text = problem_text(&scene, &domain, &task.goal);
-        let problem = pddl::parse_problem(
-            &problem_text,
-            &format!("{origin} (generated problem)"),
-            &domain,
-        )?;
         let grasp = match task.grasp_axis {
             Some(a) => {
                 let v = Vector3::from(a);
@@ -163,6 +153,16 @@ impl Task {
             }
             None => None,
         };
+        let mut scene = workspace.scene().clone();
+        if let Some(r) = &raw.randomise {
+            randomise(&workspace, &mut scene, r, seed, grasp, &origin)?;
+        }
+        let problem_text = problem_text(&scene, &domain, &task.goal);
+        let problem = pddl::parse_problem(
+            &problem_text,
+            &format!("{origin} (generated problem)"),
+            &domain,
+        )?;
         Ok(Task {
             grasp,
             path: path.to_path_buf(),
@@ -214,14 +214,24 @@ fn problem_text(scene: &Scene, domain: &Domain, goal: &[String]) -> String {
 
 /// Places each listed object uniformly in the region (seeded), resting on the region's support,
 /// apart from the others, collision-free with the static world, and with its grasp point
-/// reachable by IK.
+/// reachable by IK (with the task's grasp alignment, when it has one).
 fn randomise(
     ws: &Workspace,
     scene: &mut Scene,
     r: &RawRandomise,
     seed: u64,
+    grasp: Option<(Vector3<f64>, f64)>,
     origin: &str,
 ) -> Result<(), TaskError> {
+    // The grasp the planner will use (top-down within the tolerance, when the task asks for it).
+    let ik_options = IkOptions {
+        alignment: grasp.map(|(axis, tolerance)| robots::ik::AxisAlignment {
+            ee_axis: nalgebra::Unit::new_normalize(axis),
+            world_axis: -Vector3::z_axis(),
+            tolerance,
+        }),
+        ..IkOptions::default()
+    };
     let Some(region) = scene.regions.iter().find(|g| g.name == r.region).cloned() else {
         return Err(TaskError::Scenario(format!(
             "{origin}: [randomise].region = '{}' names no [[region]]",
@@ -283,10 +293,7 @@ fn randomise(
                 continue;
             }
             let ik_seed = rng.random::<u64>();
-            if solver
-                .solve(&centre, &IkOptions::default(), ik_seed)
-                .is_err()
-            {
+            if solver.solve(&centre, &ik_options, ik_seed).is_err() {
                 continue;
             }
             let o = &mut scene.objects[idx];

@@ -49,7 +49,7 @@ fn inspect_text_mentions_the_end_effector() {
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
-        text.contains("hand_palm_link") && text.contains("dof 8"),
+        text.contains("hand_grasp_frame") && text.contains("dof 8"),
         "{text}"
     );
 }

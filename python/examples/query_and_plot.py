@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Connect to a reach-server, query a few paths, and plot them over the graph.
 
-    reach-server --scenario scenarios/pr2_sorting.toml --db ./reach-db --listen 127.0.0.1:50051 &
+    reach-server --scenario scenarios/sorting.toml --db ./reach-db --listen 127.0.0.1:50051 &
     python python/examples/query_and_plot.py --server 127.0.0.1:50051 --out paths.png
 
 The start and goal points are graph nodes far apart (so they are reachable); a pair without a

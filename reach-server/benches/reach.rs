@@ -1,5 +1,5 @@
 //! Criterion benchmarks of the reachability server on the PR2 sorting scenario
-//! (`scenarios/pr2_sorting.toml`): graph build, uncached graph queries on a warmed graph, and
+//! (`scenarios/sorting.toml`): graph build, uncached graph queries on a warmed graph, and
 //! cached answers over gRPC (one QueryPath, a 100-pair QueryHeuristic), with latency
 //! percentiles, a trivial-RPC baseline and a 16-client throughput run printed to stderr.
 //!
@@ -70,7 +70,7 @@ const CACHED_GOAL: [f64; 3] = [0.0, 1.9, 0.8];
 type Pair = (Point3<f64>, Point3<f64>);
 
 fn workspace() -> Arc<Workspace> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/pr2_sorting.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/sorting.toml");
     Arc::new(Workspace::load(&path).expect("the PR2 sorting scenario loads"))
 }
 
@@ -126,18 +126,18 @@ fn median_u32(mut v: Vec<u32>) -> u32 {
     quantile(&v, 0.5)
 }
 
-/// `build/pr2_sorting_200`: a fresh 200-node graph each iteration.
+/// `build/sorting_200`: a fresh 200-node graph each iteration.
 fn bench_build(c: &mut Criterion, ws: &Arc<Workspace>) {
     let probe = built_graph(ws);
     eprintln!(
-        "build/pr2_sorting_200: {} nodes, {} edges, {} components",
+        "build/sorting_200: {} nodes, {} edges, {} components",
         probe.node_count(),
         probe.edge_count(),
         probe.components()
     );
     let mut group = c.benchmark_group("build");
     group.sampling_mode(SamplingMode::Flat).sample_size(20);
-    group.bench_function("pr2_sorting_200", |b| {
+    group.bench_function("sorting_200", |b| {
         b.iter_batched(
             || ReachGraph::new(Arc::clone(ws)),
             |mut g| {

@@ -1,6 +1,6 @@
 //! Builds the graph of a scenario in-process and runs a few queries, printing what happened.
 //!
-//! `cargo run --release -p reach-server --example graph_probe -- scenarios/pr2_sorting.toml`
+//! `cargo run --release -p reach-server --example graph_probe -- scenarios/sorting.toml`
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -12,7 +12,7 @@ use reach_server::{Engine, Workspace};
 fn main() -> anyhow::Result<()> {
     let path = std::env::args()
         .nth(1)
-        .unwrap_or_else(|| "scenarios/pr2_sorting.toml".to_string());
+        .unwrap_or_else(|| "scenarios/sorting.toml".to_string());
     let ws = Arc::new(Workspace::load(std::path::Path::new(&path))?);
     let engine = Engine::open(Arc::clone(&ws), Arc::new(MemoryStore::new()))?;
     let t = Instant::now();

@@ -1,7 +1,7 @@
 //! `reach-server`: serves the reachability graph of one workspace over gRPC.
 //!
 //! ```text
-//! reach-server --scenario scenarios/pr2_sorting.toml [--db ./reach-db] [--listen 127.0.0.1:50051] [--no-build]
+//! reach-server --scenario scenarios/sorting.toml [--db ./reach-db] [--listen 127.0.0.1:50051] [--no-build]
 //! ```
 //!
 //! Prints `listening on ADDR` (the bound address) on stdout as soon as it accepts connections;

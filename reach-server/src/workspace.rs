@@ -5,7 +5,7 @@
 //!
 //! ```toml
 //! robot = "../robots/pr2"     # robot folder or URDF, relative to this file
-//! name = "pr2_sorting"        # the scene's name
+//! name = "sorting"        # the scene's name
 //! # ... [[box]], [[tray]], [[object]], ... as in a scene file
 //! [graph]                     # optional; see GraphParams for every key and its default
 //! bounds_min = [0.5, -2.0, 0.55]

@@ -198,6 +198,14 @@
       <geometry><box size="0.036 0.06 0.048"/></geometry>
     </collision>
   </link>
+  <!-- Grasp frame (planning end effector): between the fingertips, 7.5 cm along the palm's z
+       axis, which points out of the hand. A top-down grasp puts this frame at the object. -->
+  <joint name="hand_grasp_joint" type="fixed">
+    <parent link="hand_palm_link"/>
+    <child link="hand_grasp_frame"/>
+    <origin xyz="0 0 0.075" rpy="0 0 0"/>
+  </joint>
+  <link name="hand_grasp_frame"/>
   <!-- Fingers are rigid here (hand treated as one fixed body), pointing along palm +z. -->
   <joint name="hand_l_finger_joint" type="fixed">
     <parent link="hand_palm_link"/>

@@ -54,7 +54,18 @@ fn hsr_layout_and_zero_pose() {
             "wrist_roll_joint"
         ]
     );
-    assert_close(m.ee_position(&zero(&m)), [0.158, 0.078, 0.8255], 1e-9);
+    // The end effector is the grasp frame, 7.5 cm along the palm's z axis (up at q = 0) from
+    // hand_palm_link, which FACTS.md puts at (0.158, 0.078, 0.8255).
+    assert_eq!(m.ee_link_name(), "hand_grasp_frame");
+    assert_close(m.ee_position(&zero(&m)), [0.158, 0.078, 0.9005], 1e-9);
+    let palm = m.link_index("hand_palm_link").expect("palm link");
+    let mut s = FkState::new(&m);
+    s.update(&m, &zero(&m));
+    assert_close(
+        Point3::from(s.link_pose(&m, palm).translation.vector),
+        [0.158, 0.078, 0.8255],
+        1e-9,
+    );
 }
 
 #[test]

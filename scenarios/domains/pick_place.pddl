@@ -1,5 +1,5 @@
 ; Pick and place for a one-armed mobile manipulator (the PR2 sorting scenario,
-; scenarios/pr2_sorting.toml): movable objects go from surface to surface, where tables and
+; scenarios/sorting.toml): movable objects go from surface to surface, where tables and
 ; trays are both surfaces.
 ;
 ; Only the order of the actions is fixed here. Where the robot stands, how it grasps and

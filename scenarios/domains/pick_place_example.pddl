@@ -1,5 +1,5 @@
 ; Sorting two blocks from the middle table into the tray of their colour
-; (scenarios/pr2_sorting.toml). Shortest plan, 4 actions:
+; (scenarios/sorting.toml). Shortest plan, 4 actions:
 ;   (pick block_red table_middle) (place block_red tray_red)
 ;   (pick block_green table_middle) (place block_green tray_green)
 
