@@ -1030,9 +1030,19 @@ impl ReachGraph {
         let seed = rng.random::<u64>();
         let solution = IkSolver::new(self.ws.model(), self.ws.world())
             .solve(x, &options, seed)
-            .map_err(|e| QueryError::Unreachable {
-                field: field.to_string(),
-                reason: e.to_string(),
+            .map_err(|e| {
+                // Say how far the point is from what the graph knows the robot can reach.
+                let nearest = near.map(|j| self.graph[j].position).map_or_else(String::new, |p| {
+                    let d = (Point3::from(p) - x).norm();
+                    format!(
+                        "; the nearest reachable node is {d:.2} m away, at ({:.3}, {:.3}, {:.3})",
+                        p[0], p[1], p[2]
+                    )
+                });
+                QueryError::Unreachable {
+                    field: field.to_string(),
+                    reason: format!("{e}{nearest}"),
+                }
             })?;
         let i = self.add_node(*x, solution.q, solution.cost, NodeOrigin::Endpoint);
         if self.connect(i, &[], repairs) || self.enhance(i, Enhance::Bridge, rng, repairs) {

@@ -244,6 +244,11 @@ fn bad_points_say_what_is_wrong() {
     let e = g.query(&ok, &Point3::new(1.2, 0.0, 0.9)).unwrap_err();
     assert!(matches!(e, QueryError::Unreachable { .. }), "{e}");
     assert!(e.to_string().contains("wall"), "{e}");
+    // ... and how far it is from what the robot is known to reach.
+    assert!(
+        e.to_string().contains("the nearest reachable node is"),
+        "{e}"
+    );
     // A failed query leaves no stray endpoint behind.
     assert_eq!(g.components(), 1);
     // An unbuilt graph says so.
