@@ -586,6 +586,30 @@ fn geometric_once(
     Ok((traj, report))
 }
 
+/// Levels 2 and 3, the verifier and the goal check for one given candidate (an action sequence
+/// with its targets, e.g. from [`Search::next_candidate`]), as [`plan`] runs them, restarts
+/// included. For tools and tests that compare action orders.
+///
+/// # Errors
+/// The [`Failure`] of the last attempt.
+pub fn realise(
+    task: &Task,
+    candidate: &Candidate,
+    oracle: Option<&dyn ReachOracle>,
+    options: &PlanOptions,
+) -> Result<Trajectory, Failure> {
+    let q0 = start_configuration(task);
+    let oracle = if options.mode == Mode::Rlgp {
+        oracle
+    } else {
+        None
+    };
+    let mut stats = GeometricStats::default();
+    geometric(task, candidate, &q0, oracle, options, &mut stats)
+        .map(|(traj, _)| traj)
+        .map_err(|b| b.0)
+}
+
 /// Counters and timings of the geometric levels (plan.json `metrics`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct GeometricStats {

@@ -138,7 +138,10 @@ pub struct Search<'a> {
     actions: Vec<GroundAction>,
     goal_on: HashSet<(String, String)>,
     open: BinaryHeap<Queued>,
-    closed: HashSet<(State, [i64; 3])>,
+    /// Expanded nodes: symbolic state, end-effector position and where every object rests (two
+    /// orders that end in the same facts leave objects in different slots, and later costs
+    /// differ).
+    closed: HashSet<(State, [i64; 3], Vec<[i64; 3]>)>,
     max_expansions: usize,
     /// Reasons successors were pruned (the first few), to explain a failure.
     pub pruned_reasons: Vec<String>,
@@ -224,7 +227,11 @@ impl<'a> Search<'a> {
                     cost: node.cost,
                 }));
             }
-            let key = (node.state.clone(), quantise(&node.ee));
+            let key = (
+                node.state.clone(),
+                quantise(&node.ee),
+                node.objects.iter().map(|(_, p)| quantise(p)).collect(),
+            );
             if !self.closed.insert(key) {
                 continue;
             }

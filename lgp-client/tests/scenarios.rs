@@ -90,3 +90,82 @@ fn sorting_verifies_for_five_seeds_and_drives_round_when_it_must() {
         "only {far_seeds} of the seeds need the drive round"
     );
 }
+
+/// The object order of a candidate: the objects in the order they are picked.
+fn order(actions: &[lgp::pddl::GroundAction]) -> Vec<String> {
+    actions
+        .iter()
+        .filter(|a| a.name == "pick")
+        .map(|a| a.args[0].clone())
+        .collect()
+}
+
+#[test]
+fn three_objects_planned_cost_is_within_three_percent_of_the_best_order() {
+    use lgp::optim::path_cost;
+    use lgp::plan::{realise, start_configuration};
+    use lgp::search::{Mode, Search};
+    use robots::FkState;
+
+    let task = Task::load(&scenario("pick_place"), 3).unwrap();
+    assert_eq!(task.problem.goal.positive.len(), 3);
+    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    let oracle = InProcess::new(Arc::new(engine));
+    let options = PlanOptions::default();
+    let planned = plan(&task, Some(&oracle as &dyn ReachOracle), &options);
+    assert!(planned.success, "{:?}", planned.failure);
+    let model = task.workspace.model();
+    let planned_cost = path_cost(model, planned.trajectory.as_ref().unwrap(), &options.optim);
+
+    // Every order of the three objects, each realised in full (keyframes, path, verifier).
+    let q0 = start_configuration(&task);
+    let mut state = FkState::new(model);
+    state.update(model, &q0);
+    let mut search = Search::new(
+        &task,
+        Mode::Rlgp,
+        Some(&oracle as &dyn ReachOracle),
+        state.ee_position(model),
+        100_000,
+    )
+    .unwrap();
+    let mut seen: Vec<Vec<String>> = Vec::new();
+    let mut costs = Vec::new();
+    while seen.len() < 6 {
+        let c = search
+            .next_candidate()
+            .unwrap()
+            .expect("the search yields all six orders");
+        let o = order(&c.actions);
+        // One pick and one place per object (the search also offers re-grasping sequences).
+        let distinct = o.iter().collect::<std::collections::HashSet<_>>().len();
+        if c.actions.len() != 6 || distinct != 3 || seen.contains(&o) {
+            continue;
+        }
+        seen.push(o.clone());
+        match realise(&task, &c, Some(&oracle as &dyn ReachOracle), &options) {
+            Ok(traj) => costs.push((path_cost(model, &traj, &options.optim), o)),
+            Err(f) => eprintln!("order {o:?} not realised: {} ({})", f.reason, f.level),
+        }
+    }
+    let best = costs.iter().map(|(c, _)| *c).fold(f64::INFINITY, f64::min);
+    assert!(best.is_finite(), "no order realised");
+    eprintln!(
+        "planned {planned_cost:.4} {:?}; orders: {costs:?}",
+        order_of(&planned)
+    );
+    assert!(
+        planned_cost <= 1.03 * best,
+        "planned {planned_cost:.3} ({:?}) vs best {best:.3}: {costs:?}",
+        order_of(&planned)
+    );
+}
+
+fn order_of(p: &Plan) -> Vec<String> {
+    p.actions
+        .iter()
+        .filter(|a| a.name == "pick")
+        .map(|a| a.args[0].clone())
+        .collect()
+}
