@@ -8,12 +8,15 @@ use nalgebra::{Isometry3, Point3, Translation3};
 use robots::{FkState, IkOptions, IkSolver};
 use serde::Serialize;
 
+use crate::drawer;
 use crate::optim::{self, KeyframeProblem, KeyframeSpec, OptimOptions, PathPhase, PathProblem};
 use crate::oracle::ReachOracle;
+use crate::pddl::GroundAction;
 use crate::search::{Candidate, Mode, Search};
 use crate::task::Task;
 use crate::trajectory::{Attachment, PhaseGeometry, PlacedBody, Trajectory};
 use crate::verify::{self, SegmentChecker, VerifyOptions, VerifyReport};
+use robots::ik::AxisAlignment;
 
 /// Planner settings. `Default` gives the documented values.
 #[derive(Debug, Clone)]
@@ -332,6 +335,26 @@ fn geometric_once(
     let mut state0 = FkState::new(model);
     state0.update(model, q0);
     let ee0 = state0.ee_position(model);
+    let drawer = drawer::scene_drawer(&task.scene);
+    let knob_name = drawer.map(|d| d.knob.name.clone());
+    let alignment = |a: &GroundAction| -> Option<AxisAlignment> {
+        let (axis, tolerance) = task.grasp?;
+        let world_axis = if is_knob_action(&a.name) {
+            // The knob is taken with the grasp axis pointing into the drawer.
+            nalgebra::Unit::new_normalize(-drawer?.axis.into_inner())
+        } else {
+            -nalgebra::Vector3::z_axis()
+        };
+        Some(AxisAlignment {
+            ee_axis: nalgebra::Unit::new_normalize(axis),
+            world_axis,
+            tolerance: if is_knob_action(&a.name) {
+                tolerance.min(KNOB_TOLERANCE)
+            } else {
+                tolerance
+            },
+        })
+    };
     // Initial guesses: IK (with the grasp axis) seeded by the previous guess, so consecutive
     // keyframes stand on the same side of a table unless the target demands otherwise. (Seeding
     // from the graph's configuration at the target was tried: the graph's endpoint solutions
@@ -343,13 +366,7 @@ fn geometric_once(
         let fresh = restart.is_some_and(|(f, _)| f == k);
         let opts = IkOptions {
             seed_configuration: (!fresh).then(|| prev.clone()),
-            alignment: task
-                .grasp
-                .map(|(axis, tolerance)| robots::ik::AxisAlignment {
-                    ee_axis: nalgebra::Unit::new_normalize(axis),
-                    world_axis: -nalgebra::Vector3::z_axis(),
-                    tolerance,
-                }),
+            alignment: alignment(&c.actions[k]),
             ..IkOptions::default()
         };
         let ik_seed = (k as u64) ^ restart.map_or(0, |(_, n)| n.wrapping_mul(0x9e37_79b9));
@@ -371,82 +388,49 @@ fn geometric_once(
         }
     }
     // Keyframes, with the carried object approximated as held at the end effector.
-    let mut objects: Vec<(String, Isometry3<f64>)> = task
-        .scene
-        .objects
-        .iter()
-        .map(|o| (o.name.clone(), o.world_from_object))
-        .collect();
-    // Collision exemptions: the object about to be picked during the approach (the gripper
-    // closes round it at the keyframe), and the object just placed during the move away from it
-    // (the gripper opens round it at the start of the phase); both count again afterwards.
-    let geometry_for = |objects: &[(String, Isometry3<f64>)],
-                        carried: Option<&Attachment>,
-                        skip: &[&str]|
-     -> PhaseGeometry {
-        PhaseGeometry {
-            placed: objects
-                .iter()
-                .filter(|(n, _)| Some(n.as_str()) != carried.map(|a| a.object.as_str()))
-                .filter(|(n, _)| !skip.contains(&n.as_str()))
-                .filter_map(|(n, pose)| {
-                    task.scene
-                        .objects
-                        .iter()
-                        .find(|o| &o.name == n)
-                        .map(|o| PlacedBody {
-                            name: n.clone(),
-                            shape: o.shape(),
-                            world_from_body: *pose,
-                        })
-                })
-                .collect(),
-            attached: carried.cloned(),
-        }
+    let start_walk = Walk {
+        objects: task
+            .scene
+            .objects
+            .iter()
+            .map(|o| (o.name.clone(), o.world_from_object))
+            .collect(),
+        carried: None,
+        opening: drawer.map_or(0.0, |d| d.clamp_opening(d.opening)),
+        in_drawer: Vec::new(),
     };
-    let mut carried: Option<Attachment> = None;
     let mut specs = Vec::with_capacity(c.targets.len());
     {
-        let mut objs = objects.clone();
+        let mut walk = start_walk.clone();
         for (k, a) in c.actions.iter().enumerate() {
-            let object = a.args.first().cloned().unwrap_or_default();
-            let skip = exempt(c, k);
-            let skip: Vec<&str> = skip.iter().map(String::as_str).collect();
+            // At the keyframe itself only what the hand closes round is exempt: what the
+            // previous action let go of is behind it by then.
+            let mut skip = exempt(c, k, knob_name.as_deref());
+            skip.retain(|n| exempt_at_keyframe(c, k, knob_name.as_deref()).contains(n));
+            let geometry = if is_rail(&a.name) {
+                // At the keyframe the drawer has moved and the hand holds its knob.
+                let mut after = walk.clone();
+                after.opening = rail_end(drawer, &a.name);
+                after.geometry(task, drawer, &skip, false)
+            } else {
+                walk.geometry(task, drawer, &skip, false)
+            };
             specs.push(KeyframeSpec {
                 target: c.targets[k],
                 tolerance: options.target_tolerance,
-                approach: task
-                    .grasp
-                    .map(|(axis, tolerance)| robots::ik::AxisAlignment {
-                        ee_axis: nalgebra::Unit::new_normalize(axis),
-                        world_axis: -nalgebra::Vector3::z_axis(),
-                        tolerance,
-                    }),
-                geometry: geometry_for(&objs, carried.as_ref(), &skip),
+                approach: alignment(a),
+                geometry,
                 initial: guesses[k].clone(),
             });
-            if a.name == "pick" {
-                carried = task
-                    .scene
-                    .objects
-                    .iter()
-                    .find(|o| o.name == object)
-                    .map(|o| Attachment {
-                        object: object.clone(),
-                        shape: o.shape(),
-                        ee_from_object: Isometry3::identity(),
-                    });
-            } else if a.name == "place" {
-                for (n, pose) in &mut objs {
-                    if *n == object {
-                        *pose = Isometry3::from_parts(
-                            Translation3::from(c.targets[k].coords),
-                            pose.rotation,
-                        );
-                    }
-                }
-                carried = None;
-            }
+            walk.step(
+                task,
+                drawer,
+                a,
+                &Isometry3::from_parts(
+                    Translation3::from(c.targets[k].coords),
+                    nalgebra::UnitQuaternion::identity(),
+                ),
+            );
         }
     }
     let kf = optim::optimise_keyframes(
@@ -467,78 +451,88 @@ fn geometric_once(
         fail("keyframes", idx, format!("{what}{e}"))
     });
     stats.keyframes_s += t_keyframes.elapsed().as_secs_f64();
-    let kf = kf?;
+    let mut keyframes = kf?.configurations;
     let t_path = Instant::now();
-    // Phase geometry with the true grasps (from the solved pick keyframes).
+    // Phase geometry with the true grasps (from the solved keyframes); guided motions (the
+    // drawer along its rail) are solved here by IK along the rail and kept as they are.
     let mut state = FkState::new(model);
     let mut phases: Vec<PathPhase> = Vec::with_capacity(c.actions.len());
     let mut geometries: Vec<PhaseGeometry> = Vec::with_capacity(c.actions.len() + 1);
-    let mut carried: Option<Attachment> = None;
+    let mut walk = start_walk;
     for (k, a) in c.actions.iter().enumerate() {
-        let object = a.args.first().cloned().unwrap_or_default();
-        let skip = exempt(c, k);
-        let skip: Vec<&str> = skip.iter().map(String::as_str).collect();
-        let geometry = geometry_for(&objects, carried.as_ref(), &skip);
+        let skip = exempt(c, k, knob_name.as_deref());
         let from_q = if k == 0 {
-            q0
+            q0.to_vec()
         } else {
-            &kf.configurations[k - 1]
+            keyframes[k - 1].clone()
         };
-        let from_ee = if k == 0 { ee0 } else { c.targets[k - 1] };
-        let waypoints = initial_waypoints(
-            task,
-            oracle,
-            &geometry,
-            (from_q, &kf.configurations[k]),
-            (&from_ee, &c.targets[k]),
-            &options.verify,
-            stats,
-        );
-        phases.push(PathPhase {
-            geometry: geometry.clone(),
-            waypoints,
-        });
-        geometries.push(geometry);
-        state.update(model, &kf.configurations[k]);
-        let ee = state.ee_pose(model);
-        if a.name == "pick" {
-            if let Some((_, pose)) = objects.iter().find(|(n, _)| *n == object)
-                && let Some(o) = task.scene.objects.iter().find(|o| o.name == object)
-            {
-                carried = Some(Attachment {
-                    object: object.clone(),
-                    shape: o.shape(),
-                    ee_from_object: ee.inverse() * pose,
+        let phase = match (is_rail(&a.name), drawer) {
+            (true, Some(d)) => {
+                state.update(model, &from_q);
+                let hand = state.ee_pose(model);
+                let mut geometry = walk.geometry(task, Some(d), &skip, true);
+                geometry.attached = Some(Attachment {
+                    object: d.name.clone(),
+                    shape: drawer::outer_shape(d),
+                    ee_from_object: hand.inverse() * d.world_from_drawer(walk.opening),
                 });
-            }
-        } else if a.name == "place" {
-            if let Some(att) = &carried {
-                let placed = ee * att.ee_from_object;
-                for (n, pose) in &mut objects {
-                    if *n == object {
-                        *pose = placed;
-                    }
+                let to = rail_end(Some(d), &a.name);
+                let points = rail_motion(task, d, &from_q, (walk.opening, to), &geometry.placed)
+                    .map_err(|e| fail("path", Some(k), format!("{a}: {e}")))?;
+                if let Some(last) = points.last() {
+                    keyframes[k] = last.clone();
+                }
+                PathPhase {
+                    geometry,
+                    waypoints: points,
+                    fixed: true,
                 }
             }
-            carried = None;
-        }
+            _ => {
+                let geometry = walk.geometry(task, drawer, &skip, false);
+                let from_ee = if k == 0 { ee0 } else { c.targets[k - 1] };
+                let waypoints = initial_waypoints(
+                    task,
+                    oracle,
+                    &geometry,
+                    (&from_q, &keyframes[k]),
+                    (&from_ee, &c.targets[k]),
+                    &options.verify,
+                    stats,
+                );
+                PathPhase {
+                    geometry,
+                    waypoints,
+                    fixed: false,
+                }
+            }
+        };
+        geometries.push(phase.geometry.clone());
+        phases.push(phase);
+        state.update(model, &keyframes[k]);
+        let ee = state.ee_pose(model);
+        walk.step(task, drawer, a, &ee);
     }
+    let objects = walk.objects.clone();
     // The verifier checks one geometry per trajectory phase; the optimiser's phases end at the
     // keyframes, so the last geometry (after the last action) is not needed.
     let mut problem = PathProblem {
         model,
         world,
         start: q0.to_vec(),
-        keyframes: kf.configurations.clone(),
+        keyframes,
         phases,
     };
     let mut solved = optim::optimise_path(&problem, &options.optim);
-    let graph_initialised = problem.phases.iter().any(|p| !p.waypoints.is_empty());
+    let graph_initialised = problem
+        .phases
+        .iter()
+        .any(|p| !p.fixed && !p.waypoints.is_empty());
     if solved.is_err() && graph_initialised {
         // The graph's waypoints join the keyframes only approximately; when the path cannot be
         // made collision-free from them, try straight lines before giving up the candidate.
         tracing::info!("path from the graph's waypoints failed; retrying from straight lines");
-        for p in &mut problem.phases {
+        for p in problem.phases.iter_mut().filter(|p| !p.fixed) {
             p.waypoints.clear();
         }
         solved = optim::optimise_path(&problem, &options.optim);
@@ -572,7 +566,7 @@ fn geometric_once(
             Some(report),
         )));
     }
-    if let Err(reason) = goal_holds(task, &objects) {
+    if let Err(reason) = goal_holds(task, &objects, drawer.map(|d| (d, walk.opening))) {
         return Err(Box::new((
             Failure {
                 level: "goal".to_string(),
@@ -691,29 +685,377 @@ fn initial_waypoints(
     out
 }
 
-/// Objects exempt from collisions in the phase that ends at action `k`: the object action `k`
-/// picks, and the object action `k - 1` placed.
-fn exempt(c: &Candidate, k: usize) -> Vec<String> {
+/// Things exempt from collisions in the phase that ends at action `k`: the object action `k`
+/// picks and the knob that action `k` takes or moves (the hand closes round them), and the
+/// object action `k - 1` placed or dropped and the knob it let go of (the hand opens round them).
+fn exempt(c: &Candidate, k: usize, knob: Option<&str>) -> Vec<String> {
     let mut out = Vec::new();
-    if let Some(a) = c.actions.get(k)
-        && a.name == "pick"
-        && let Some(o) = a.args.first()
-    {
-        out.push(o.clone());
+    if let Some(a) = c.actions.get(k) {
+        if a.name == "pick"
+            && let Some(o) = a.args.first()
+        {
+            out.push(o.clone());
+        }
+        if is_knob_action(&a.name)
+            && let Some(n) = knob
+        {
+            out.push(n.to_string());
+        }
     }
     if k > 0
         && let Some(a) = c.actions.get(k - 1)
-        && a.name == "place"
-        && let Some(o) = a.args.first()
     {
-        out.push(o.clone());
+        if matches!(a.name.as_str(), "place" | "drop")
+            && let Some(o) = a.args.first()
+        {
+            out.push(o.clone());
+        }
+        if is_knob_action(&a.name)
+            && let Some(n) = knob
+            && !out.iter().any(|x| x == n)
+        {
+            out.push(n.to_string());
+        }
     }
     out
 }
 
+/// What action `k`'s hand closes round at its keyframe: the object it picks, the knob it takes
+/// or moves.
+fn exempt_at_keyframe(c: &Candidate, k: usize, knob: Option<&str>) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(a) = c.actions.get(k) {
+        if a.name == "pick"
+            && let Some(o) = a.args.first()
+        {
+            out.push(o.clone());
+        }
+        if is_knob_action(&a.name)
+            && let Some(n) = knob
+        {
+            out.push(n.to_string());
+        }
+    }
+    out
+}
+
+/// Actions whose target is the drawer's knob.
+fn is_knob_action(name: &str) -> bool {
+    matches!(name, "take_knob" | "open_drawer" | "close_drawer")
+}
+
+/// Actions that move the drawer along its rail.
+fn is_rail(name: &str) -> bool {
+    matches!(name, "open_drawer" | "close_drawer")
+}
+
+/// The drawer's opening after a rail action.
+fn rail_end(drawer: Option<&robots::scene::Drawer>, action: &str) -> f64 {
+    match (drawer, action) {
+        (Some(d), "open_drawer") => d.travel,
+        _ => 0.0,
+    }
+}
+
+/// Where things are while the geometric levels walk through a candidate.
+#[derive(Debug, Clone)]
+struct Walk {
+    /// Every object's pose.
+    objects: Vec<(String, Isometry3<f64>)>,
+    /// The object in the hand.
+    carried: Option<Attachment>,
+    /// The drawer's opening.
+    opening: f64,
+    /// Objects lying in the drawer.
+    in_drawer: Vec<String>,
+}
+
+impl Walk {
+    /// What the robot must avoid in the next phase: the objects (not the carried one, not
+    /// those in `skip`) and the drawer at its opening. During a `rail` phase the drawer is in
+    /// the hand (the caller attaches it) and the objects inside it ride along, so neither is
+    /// placed.
+    fn geometry(
+        &self,
+        task: &Task,
+        drawer: Option<&robots::scene::Drawer>,
+        skip: &[String],
+        rail: bool,
+    ) -> PhaseGeometry {
+        let carried = self.carried.as_ref().map(|a| a.object.as_str());
+        let mut placed: Vec<PlacedBody> = self
+            .objects
+            .iter()
+            .filter(|(n, _)| Some(n.as_str()) != carried)
+            .filter(|(n, _)| !skip.contains(n))
+            .filter(|(n, _)| !(rail && self.in_drawer.contains(n)))
+            .filter_map(|(n, pose)| {
+                task.scene
+                    .objects
+                    .iter()
+                    .find(|o| &o.name == n)
+                    .map(|o| PlacedBody {
+                        name: n.clone(),
+                        shape: o.shape(),
+                        world_from_body: *pose,
+                    })
+            })
+            .collect();
+        if let Some(d) = drawer
+            && !rail
+        {
+            let with_knob = !skip.contains(&d.knob.name);
+            placed.extend(drawer::parts(d, self.opening, with_knob));
+        }
+        PhaseGeometry {
+            placed,
+            attached: if rail { None } else { self.carried.clone() },
+        }
+    }
+
+    /// Applies action `a`, done with the hand at `hand`.
+    fn step(
+        &mut self,
+        task: &Task,
+        drawer: Option<&robots::scene::Drawer>,
+        a: &GroundAction,
+        hand: &Isometry3<f64>,
+    ) {
+        let object = a.args.first().cloned().unwrap_or_default();
+        match a.name.as_str() {
+            "pick" => {
+                let pose = self
+                    .objects
+                    .iter()
+                    .find(|(n, _)| *n == object)
+                    .map(|(_, p)| *p);
+                self.carried = pose
+                    .zip(task.scene.objects.iter().find(|o| o.name == object))
+                    .map(|(pose, o)| Attachment {
+                        object: object.clone(),
+                        shape: o.shape(),
+                        ee_from_object: hand.inverse() * pose,
+                    });
+            }
+            "place" => {
+                if let Some(att) = self.carried.take() {
+                    let placed = hand * att.ee_from_object;
+                    for (n, pose) in &mut self.objects {
+                        if *n == object {
+                            *pose = placed;
+                        }
+                    }
+                }
+            }
+            "drop" => {
+                if let (Some(att), Some(d)) = (self.carried.take(), drawer) {
+                    let released = hand * att.ee_from_object;
+                    let half_z = task
+                        .scene
+                        .objects
+                        .iter()
+                        .find(|o| o.name == object)
+                        .map_or(0.0, |o| 0.5 * o.size.z);
+                    let at = Point3::from(released.translation.vector);
+                    let rest = drawer::rest_point(d, self.opening, &at, half_z);
+                    // It falls onto the drawer's bottom and settles upright.
+                    let (_, _, yaw) = released.rotation.euler_angles();
+                    for (n, pose) in &mut self.objects {
+                        if *n == object {
+                            *pose = Isometry3::from_parts(
+                                Translation3::from(rest.coords),
+                                nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+                            );
+                        }
+                    }
+                    self.in_drawer.push(object);
+                }
+            }
+            "open_drawer" | "close_drawer" => {
+                if let Some(d) = drawer {
+                    let to = rail_end(Some(d), &a.name);
+                    let moved = drawer::shift(d, self.opening, to);
+                    for (n, pose) in &mut self.objects {
+                        if self.in_drawer.contains(n) {
+                            pose.translation.vector += moved;
+                        }
+                    }
+                    self.opening = to;
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The drawer pulled or pushed along its rail from `opening.0` to `opening.1`, starting with
+/// the hand on the knob at `from`: every centimetre along the rail, the hand's whole pose (its
+/// grasp on the knob, moved along the rail) is held by damped least squares on the position
+/// and rotation Jacobians, each step started from the previous solution, so the arm moves
+/// smoothly and the knob is never turned. The robot is kept clear of the static world and
+/// `placed`.
+///
+/// # Errors
+/// Where along the rail the pose could not be held, or where the robot would collide or jump.
+fn rail_motion(
+    task: &Task,
+    d: &robots::scene::Drawer,
+    from: &[f64],
+    opening: (f64, f64),
+    placed: &[PlacedBody],
+) -> Result<Vec<Vec<f64>>, String> {
+    let model = task.workspace.model();
+    let mut world = task.workspace.world().clone();
+    for b in placed {
+        world
+            .add(&b.name, b.shape.clone(), b.world_from_body)
+            .map_err(|e| format!("placed body {}: {e}", b.name))?;
+    }
+    let mut state = FkState::new(model);
+    state.update(model, from);
+    let hand0 = state.ee_pose(model);
+    let length = (opening.1 - opening.0).abs();
+    let n = (length / RAIL_STEP).ceil().max(1.0) as usize;
+    let mut points = vec![from.to_vec()];
+    let mut diff = vec![0.0; model.dof()];
+    for i in 1..=n {
+        let s = opening.0 + (opening.1 - opening.0) * i as f64 / n as f64;
+        let along = 100.0 * (s - opening.0).abs();
+        let target = Isometry3::from_parts(
+            Translation3::from(hand0.translation.vector + drawer::shift(d, opening.0, s)),
+            hand0.rotation,
+        );
+        let prev = points[points.len() - 1].clone();
+        let mut q = prev.clone();
+        hold_pose(model, &mut state, &mut q, &target)
+            .map_err(|e| format!("{along:.0} cm along the rail: {e}"))?;
+        model.difference(&prev, &q, &mut diff);
+        let jump = diff.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        if jump > RAIL_MAX_JUMP {
+            return Err(format!(
+                "the arm would jump by {jump:.2} rad {along:.0} cm along the rail"
+            ));
+        }
+        state.update(model, &q);
+        if let Some(c) = robots::collision::first_collision(model, &mut state, &world) {
+            return Err(format!("{along:.0} cm along the rail: {c}"));
+        }
+        points.push(q);
+    }
+    Ok(points)
+}
+
+/// Moves `q` so that the end effector takes the pose `target` (position within 0.2 mm, rotation
+/// within 0.06 degrees): damped least squares on the stacked position and rotation Jacobians,
+/// joints clamped into their limits.
+fn hold_pose(
+    model: &robots::RobotModel,
+    state: &mut FkState,
+    q: &mut [f64],
+    target: &Isometry3<f64>,
+) -> Result<(), String> {
+    let n = model.dof();
+    let mut jp = nalgebra::Matrix3xX::zeros(n);
+    let mut jr = nalgebra::Matrix3xX::zeros(n);
+    let mut last = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..RAIL_ITERATIONS {
+        state.update(model, q);
+        let pose = state.ee_pose(model);
+        let ep = target.translation.vector - pose.translation.vector;
+        let er = (target.rotation * pose.rotation.inverse()).scaled_axis();
+        last = (ep.norm(), er.norm());
+        if last.0 <= 2e-4 && last.1 <= 1e-3 {
+            return Ok(());
+        }
+        state.ee_jacobian(model, &mut jp);
+        state.ee_rotation_jacobian(model, &mut jr);
+        let mut j = nalgebra::DMatrix::<f64>::zeros(6, n);
+        j.view_mut((0, 0), (3, n)).copy_from(&jp);
+        j.view_mut((3, 0), (3, n)).copy_from(&jr);
+        let e = nalgebra::DVector::from_iterator(6, ep.iter().chain(er.iter()).copied());
+        let jjt = &j * j.transpose() + nalgebra::DMatrix::<f64>::identity(6, 6) * 1e-6;
+        let Some(y) = jjt.lu().solve(&e) else {
+            return Err("singular arm".to_string());
+        };
+        let dq = j.transpose() * y;
+        for ((v, l), d) in q.iter_mut().zip(model.limits()).zip(dq.iter()) {
+            *v = l.clamp(*v + d);
+        }
+    }
+    Err(format!(
+        "the hand's pose cannot be held (still {:.1} mm and {:.2} degrees off; a joint limit?)",
+        1e3 * last.0,
+        last.1.to_degrees()
+    ))
+}
+
+/// Largest angle between the grasp axis and the drawer's rail when taking the knob, radians
+/// (the hand pulls along the rail).
+const KNOB_TOLERANCE: f64 = 0.1;
+/// Damped least-squares iterations per rail step.
+const RAIL_ITERATIONS: usize = 50;
+
+/// Spacing of the solutions along a drawer's rail, metres.
+const RAIL_STEP: f64 = 0.01;
+/// Largest joint change between consecutive rail solutions, radians or metres.
+const RAIL_MAX_JUMP: f64 = 0.3;
+
+/// Checks the goal's drawer facts against where things ended: `(in-drawer o)` (the object's
+/// centre inside the drawer at its final opening) and `(drawer-open)` / `(not (drawer-open))`.
+fn drawer_goal_holds(
+    task: &Task,
+    objects: &[(String, Isometry3<f64>)],
+    drawer: Option<(&robots::scene::Drawer, f64)>,
+) -> Result<(), String> {
+    let goal = &task.problem.goal;
+    let mentions = goal
+        .positive
+        .iter()
+        .chain(&goal.negative)
+        .any(|f| matches!(f.predicate.as_str(), "in-drawer" | "drawer-open"));
+    if !mentions {
+        return Ok(());
+    }
+    let Some((d, opening)) = drawer else {
+        return Err("the goal names the drawer, but the scene has none".to_string());
+    };
+    for f in goal.positive.iter().filter(|f| f.predicate == "in-drawer") {
+        let Some(o) = f.args.first() else { continue };
+        let Some((_, pose)) = objects.iter().find(|(n, _)| n == o) else {
+            return Err(format!("goal {f}: no object '{o}'"));
+        };
+        let c = Point3::from(pose.translation.vector);
+        if !drawer::inside(d, opening, &c, 1e-6) {
+            return Err(format!(
+                "goal {f} does not hold: '{o}' ends at ({:.3}, {:.3}, {:.3}), outside drawer '{}'",
+                c.x, c.y, c.z, d.name
+            ));
+        }
+    }
+    let open = opening > 1e-9;
+    if goal.positive.iter().any(|f| f.predicate == "drawer-open") && !open {
+        return Err(format!(
+            "goal (drawer-open) does not hold: '{}' ends closed",
+            d.name
+        ));
+    }
+    if goal.negative.iter().any(|f| f.predicate == "drawer-open") && open {
+        return Err(format!(
+            "goal (not (drawer-open)) does not hold: '{}' ends {opening:.3} m open",
+            d.name
+        ));
+    }
+    Ok(())
+}
+
 /// Checks the goal's `(on o s)` facts against where the objects ended: the object's centre
 /// over the support's footprint and its bottom within 2 cm of the support's top.
-fn goal_holds(task: &Task, objects: &[(String, Isometry3<f64>)]) -> Result<(), String> {
+fn goal_holds(
+    task: &Task,
+    objects: &[(String, Isometry3<f64>)],
+    drawer: Option<(&robots::scene::Drawer, f64)>,
+) -> Result<(), String> {
+    drawer_goal_holds(task, objects, drawer)?;
     for f in &task.problem.goal.positive {
         if f.predicate != "on" || f.args.len() != 2 {
             continue;

@@ -12,10 +12,13 @@
 //! Nodes come out cheapest first; every node that satisfies the goal is a candidate for the
 //! geometric levels, in order, so an infeasible candidate is followed by the next cheapest one.
 //!
-//! Geometric meaning of the pick-and-place actions: `pick(o, s)` targets the object's centre;
-//! `place(o, s)` targets a free slot on `s` (on a tray, slots are spread along the tray's longer
-//! side; the object's centre at its half height above the top). To keep the branching small,
-//! `place(o, s)` is only considered when the goal asks for `(on o s)`.
+//! Geometric meaning of the actions: `pick(o, s)` targets the object's centre; `place(o, s)`
+//! targets a free slot on `s` (on a tray, slots are spread along the tray's longer side; the
+//! object's centre at its half height above the top). To keep the branching small,
+//! `place(o, s)` is only considered when the goal asks for `(on o s)`. With a drawer
+//! ([`crate::drawer`]): `take_knob` targets the knob where the drawer is, `open_drawer` and
+//! `close_drawer` the knob at full travel and closed (objects in the drawer move with it), and
+//! `drop(o)` a point over the open drawer's interior (the object then rests on its bottom).
 
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashSet};
@@ -24,6 +27,7 @@ use nalgebra::Point3;
 use robots::scene::NamedThing;
 use serde::{Deserialize, Serialize};
 
+use crate::drawer;
 use crate::oracle::{OracleError, ReachOracle};
 use crate::pddl::{self, Fact, GroundAction, State};
 use crate::task::Task;
@@ -313,19 +317,35 @@ impl<'a> Search<'a> {
             action: a.to_string(),
             reason,
         };
-        let object = a
-            .args
-            .first()
-            .ok_or_else(|| geometry("has no object argument".to_string()))?;
-        let at = node
-            .objects
-            .iter()
-            .find(|(n, _)| n == object)
-            .map(|(_, p)| *p)
-            .ok_or_else(|| geometry(format!("'{object}' is not an object of the scene")))?;
+        let half_z_of = |object: &str| {
+            self.task
+                .scene
+                .objects
+                .iter()
+                .find(|o| o.name == object)
+                .map_or(0.05, |o| 0.5 * o.size.z)
+        };
+        let object = || -> Result<(String, Point3<f64>), SearchError> {
+            let object = a
+                .args
+                .first()
+                .ok_or_else(|| geometry("has no object argument".to_string()))?;
+            let at = node
+                .objects
+                .iter()
+                .find(|(n, _)| n == object)
+                .map(|(_, p)| *p)
+                .ok_or_else(|| geometry(format!("'{object}' is not an object of the scene")))?;
+            Ok((object.clone(), at))
+        };
+        let drawer = || {
+            drawer::scene_drawer(&self.task.scene)
+                .ok_or_else(|| geometry("the scene has no [[cabinet]] with a drawer".to_string()))
+        };
         match a.name.as_str() {
-            "pick" => Ok((at, node.objects.clone())),
+            "pick" => Ok((object()?.1, node.objects.clone())),
             "place" => {
+                let (object, _) = object()?;
                 let surface = a
                     .args
                     .get(1)
@@ -335,27 +355,91 @@ impl<'a> Search<'a> {
                     .iter()
                     .filter(|f: &&Fact| f.predicate == "on" && f.args.get(1) == Some(surface))
                     .count();
-                let half_z = self
-                    .task
-                    .scene
-                    .objects
-                    .iter()
-                    .find(|o| &o.name == object)
-                    .map_or(0.05, |o| 0.5 * o.size.z);
-                let p = slot_position(self.task, surface, slot, half_z).map_err(geometry)?;
+                let p = slot_position(self.task, surface, slot, half_z_of(&object))
+                    .map_err(geometry)?;
                 let mut objects = node.objects.clone();
                 for (n, q) in &mut objects {
-                    if n == object {
+                    if *n == object {
                         *q = p;
                     }
                 }
                 Ok((p, objects))
             }
+            "take_knob" => {
+                let d = drawer()?;
+                Ok((
+                    drawer::knob(d, opening(d, &node.state)),
+                    node.objects.clone(),
+                ))
+            }
+            "open_drawer" => {
+                let d = drawer()?;
+                Ok((drawer::knob(d, d.travel), node.objects.clone()))
+            }
+            "close_drawer" => {
+                // Whatever lies in the drawer moves with it.
+                let d = drawer()?;
+                let moved = drawer::shift(d, opening(d, &node.state), 0.0);
+                let mut objects = node.objects.clone();
+                for (n, q) in &mut objects {
+                    if in_drawer(&node.state, n) {
+                        *q += moved;
+                    }
+                }
+                Ok((drawer::knob(d, 0.0), objects))
+            }
+            "drop" => {
+                let d = drawer()?;
+                let (object, _) = object()?;
+                let half_z = half_z_of(&object);
+                if 2.0 * half_z > drawer::inner_height(d) {
+                    return Err(geometry(format!(
+                        "'{object}' is {:.3} m tall, taller than the inside of drawer '{}' \
+                         ({:.3} m): it could not close over it",
+                        2.0 * half_z,
+                        d.name,
+                        drawer::inner_height(d)
+                    )));
+                }
+                let slot = node
+                    .state
+                    .iter()
+                    .filter(|f: &&Fact| f.predicate == "in-drawer")
+                    .count();
+                let open = opening(d, &node.state);
+                let release = drawer::drop_point(d, open, slot, half_z).map_err(geometry)?;
+                let rest = drawer::rest_point(d, open, &release, half_z);
+                let mut objects = node.objects.clone();
+                for (n, q) in &mut objects {
+                    if *n == object {
+                        *q = rest;
+                    }
+                }
+                Ok((release, objects))
+            }
             other => Err(geometry(format!(
-                "no geometric meaning is defined for '{other}' (known: pick, place)"
+                "no geometric meaning is defined for '{other}' (known: pick, place, take_knob, \
+                 open_drawer, close_drawer, drop)"
             ))),
         }
     }
+}
+
+/// The drawer's opening in a symbolic state: its full travel when `(drawer-open)` holds, else
+/// closed.
+pub fn opening(drawer: &robots::scene::Drawer, state: &State) -> f64 {
+    if state.iter().any(|f| f.predicate == "drawer-open") {
+        drawer.travel
+    } else {
+        0.0
+    }
+}
+
+/// Whether `(in-drawer object)` holds.
+pub fn in_drawer(state: &State, object: &str) -> bool {
+    state
+        .iter()
+        .any(|f| f.predicate == "in-drawer" && f.args.first().map(String::as_str) == Some(object))
 }
 
 fn quantise(p: &Point3<f64>) -> [i64; 3] {

@@ -289,6 +289,7 @@ fn path_round_a_table_is_collision_free_and_smoother_than_its_waypoints() {
         phases: vec![PathPhase {
             geometry: empty_geometry(),
             waypoints: waypoints.clone(),
+            fixed: false,
         }],
     };
     let options = OptimOptions::default();
@@ -337,6 +338,7 @@ fn straight_line_through_the_table_fails_or_is_pushed_round() {
         phases: vec![PathPhase {
             geometry: empty_geometry(),
             waypoints: Vec::new(),
+            fixed: false,
         }],
     };
     let options = OptimOptions::default();
@@ -393,6 +395,7 @@ position = [1.5, 0.0, 1.25]
         phases: vec![PathPhase {
             geometry: empty_geometry(),
             waypoints: Vec::new(),
+            fixed: false,
         }],
     };
     let t0 = Instant::now();
@@ -504,10 +507,12 @@ fn carried_object_clears_a_low_wall() {
             PathPhase {
                 geometry: empty_geometry(),
                 waypoints: Vec::new(),
+                fixed: false,
             },
             PathPhase {
                 geometry: carrying,
                 waypoints: Vec::new(),
+                fixed: false,
             },
         ],
     };
@@ -674,6 +679,7 @@ fn three_object_pick_and_place_plan() {
                 attached: None,
             },
             waypoints: Vec::new(),
+            fixed: false,
         });
         fk.update(&m, &kfs.configurations[2 * i]);
         let ee_from_object =
@@ -689,6 +695,7 @@ fn three_object_pick_and_place_plan() {
                 }),
             },
             waypoints: Vec::new(),
+            fixed: false,
         });
     }
     let path_problem = PathProblem {

@@ -1,7 +1,8 @@
 //! Level 2: joint optimisation of all switch keyframes.
 
 use nalgebra::{Matrix3xX, Vector3};
-use robots::{FkState, RobotModel};
+use robots::ik::AxisAlignment;
+use robots::{FkState, IkOptions, IkSolver, RobotModel};
 
 use super::collide::{Collider, Need, PhaseScene};
 use super::sqp::{self, Nlp, QuadCost, Rows};
@@ -65,6 +66,7 @@ pub fn optimise_keyframes(
     for q in &mut configurations {
         q[2] = robots::model::wrap_angle(q[2]);
     }
+    polish(problem, &mut configurations, options);
     // Final check, keyframe by keyframe.
     let mut collider = Collider::new(model);
     let mut errors = Vec::with_capacity(kfs.len());
@@ -150,6 +152,52 @@ fn check_keyframe(model: &RobotModel, kf: &KeyframeSpec, k: usize) -> Result<(),
         )));
     }
     Ok(())
+}
+
+/// Feasibility restoration after the SQP: a keyframe whose end effector is still outside its
+/// tolerance (the joint SQP can stop with a few millimetres left when neighbouring keyframes
+/// pull on it through the travel cost) is moved onto its target by damped least-squares IK
+/// started from the SQP's configuration, holding the approach axis and keeping clear of the
+/// keyframe's world by the margin. A keyframe that cannot be restored keeps its SQP value
+/// (and fails the final check).
+fn polish(problem: &KeyframeProblem<'_>, configurations: &mut [Vec<f64>], options: &OptimOptions) {
+    let model = problem.model;
+    let mut state = FkState::new(model);
+    for (k, (kf, q)) in problem
+        .keyframes
+        .iter()
+        .zip(configurations.iter_mut())
+        .enumerate()
+    {
+        state.update(model, q);
+        if (state.ee_position(model) - kf.target).norm() <= kf.tolerance {
+            continue;
+        }
+        let mut world = problem.world.clone();
+        if kf.geometry.placed.iter().any(|b| {
+            world
+                .add(&b.name, b.shape.clone(), b.world_from_body)
+                .is_err()
+        }) {
+            continue;
+        }
+        let opts = IkOptions {
+            tolerance: 0.5 * kf.tolerance,
+            attempts: 1,
+            rest_gain: 0.0,
+            clearance: options.margin,
+            alignment: kf.approach.map(|a| AxisAlignment {
+                tolerance: 0.9 * a.tolerance,
+                ..a
+            }),
+            seed_configuration: Some(q.clone()),
+            ..IkOptions::default()
+        };
+        if let Ok(s) = IkSolver::new(model, &world).solve(&kf.target, &opts, k as u64) {
+            tracing::debug!(keyframe = k, "keyframe restored onto its target by IK");
+            *q = s.q;
+        }
+    }
 }
 
 /// " ; at a joint limit: a, b" for the chain joints sitting on a limit, or "".

@@ -236,6 +236,10 @@ pub struct PathPhase {
     /// Configurations the initial path runs through, in order, between the phase's ends (e.g. a
     /// reachability-graph path; repeating an end is harmless). Empty: a straight line.
     pub waypoints: Vec<Vec<f64>>,
+    /// The waypoints are the phase itself, ends included, and are kept as given (a guided
+    /// motion such as pulling a drawer along its rail, which the caller computes by IK along
+    /// the rail). They must start at the phase's start and end at its keyframe.
+    pub fixed: bool,
 }
 
 /// Level 3: the full path through solved keyframes.

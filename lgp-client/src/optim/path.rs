@@ -131,6 +131,8 @@ type PhaseResult = Result<Vec<Vec<f64>>, OptimFailure>;
 /// Everything one phase needs.
 struct PhaseSetup {
     scene: PhaseScene,
+    /// Kept as given (see [`super::PathPhase::fixed`]).
+    fixed: bool,
     /// Initial guess: `T + 1` points, the ends fixed, yaw unwrapped along the phase.
     initial: Vec<Vec<f64>>,
 }
@@ -163,6 +165,33 @@ fn prepare(
         } else {
             &problem.keyframes[k - 1]
         };
+        if phase.fixed {
+            let ok = |p: Option<&Vec<f64>>, q: &[f64]| {
+                p.is_some_and(|p| {
+                    let mut d = vec![0.0; q.len()];
+                    model.difference(p, q, &mut d);
+                    d.iter().all(|v| v.abs() <= 1e-9)
+                })
+            };
+            if !ok(phase.waypoints.first(), a) || !ok(phase.waypoints.last(), kf) {
+                return Err(OptimFailure::Invalid(format!(
+                    "phase {k} is fixed, but its {} points do not run from its start to its \
+                     keyframe",
+                    phase.waypoints.len()
+                )));
+            }
+            let mut initial: Vec<Vec<f64>> = Vec::with_capacity(phase.waypoints.len());
+            for wp in &phase.waypoints {
+                let prev = initial.last().map_or(a[2], |p: &Vec<f64>| p[2]);
+                initial.push(unwrap_yaw(wp, prev));
+            }
+            setups.push(PhaseSetup {
+                scene,
+                fixed: true,
+                initial,
+            });
+            continue;
+        }
         // Polyline a -> waypoints -> b, yaw unwrapped along it; waypoints clamped into limits.
         let mut poly: Vec<Vec<f64>> = vec![a.clone()];
         for wp in phase.waypoints.iter().chain(std::iter::once(kf)) {
@@ -180,7 +209,11 @@ fn prepare(
         poly[last] = unwrap_yaw(kf, prev_yaw);
         let steps = initial_steps(&poly, options);
         let initial = resample(&poly, &w, steps);
-        setups.push(PhaseSetup { scene, initial });
+        setups.push(PhaseSetup {
+            scene,
+            fixed: false,
+            initial,
+        });
     }
     Ok(setups)
 }
@@ -371,6 +404,9 @@ fn solve_phase(
     phase: usize,
     options: &OptimOptions,
 ) -> Result<Vec<Vec<f64>>, OptimFailure> {
+    if setup.fixed {
+        return Ok(setup.initial.clone());
+    }
     let model = collider.model();
     let scene = &setup.scene;
     let mut points = setup.initial.clone();

@@ -1,0 +1,255 @@
+//! A scene's drawer as the planner sees it: an open box (a bottom and four walls) that slides
+//! along its rail, its knob, where dropped objects land, and how objects inside move with it.
+//!
+//! The scene format (robots/SCENES.md) gives a drawer's outer box, its opening direction and
+//! travel, and a knob fixed to it. For collisions the planner models the drawer as five thin
+//! boxes ([`WALL`] thick), so that objects can lie inside it; while the robot pulls or pushes the
+//! drawer, it carries the drawer's outer box instead (objects inside ride along within it).
+//!
+//! The drawer actions of the domain (`take_knob`, `open_drawer`, `close_drawer`, `drop`) use the
+//! first drawer of the scene; a scene has at most one cabinet with a drawer that these actions
+//! mean.
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use robots::Shape;
+use robots::scene::{Drawer, Scene};
+
+use crate::trajectory::PlacedBody;
+
+/// Thickness of the drawer's bottom and walls in the planner's model, metres.
+pub const WALL: f64 = 0.015;
+
+/// Height above the drawer's rim at which a dropped object is released (its bottom), metres.
+pub const DROP_HEIGHT: f64 = 0.03;
+
+/// Gap between a resting object and what it rests on (as on tables), metres.
+pub const REST_GAP: f64 = 0.002;
+
+/// Distance between drop slots along the drawer's longer interior side, metres.
+const SLOT_STEP: f64 = 0.1;
+
+/// The drawer the domain's drawer actions refer to: the first cabinet's.
+pub fn scene_drawer(scene: &Scene) -> Option<&Drawer> {
+    scene.cabinets.first().map(|c| &c.drawer)
+}
+
+/// Knob centre at `opening`.
+pub fn knob(drawer: &Drawer, opening: f64) -> Point3<f64> {
+    Point3::from(drawer.world_from_knob(opening).translation.vector)
+}
+
+/// The drawer at `opening` as placed bodies: bottom, four walls (named `<drawer> bottom`,
+/// `<drawer> front wall` ... in the drawer frame's +x/-x/+y/-y order) and the knob.
+pub fn parts(drawer: &Drawer, opening: f64, with_knob: bool) -> Vec<PlacedBody> {
+    let pose = drawer.world_from_drawer(opening);
+    let h = 0.5 * drawer.size;
+    let t = 0.5 * WALL;
+    let boxed = |name: &str, half: Vector3<f64>, at: Vector3<f64>| PlacedBody {
+        name: format!("{} {name}", drawer.name),
+        shape: Shape::Box { half_extents: half },
+        world_from_body: pose * Isometry3::from_parts(Translation3::from(at), Default::default()),
+    };
+    let mut out = vec![
+        boxed(
+            "bottom",
+            Vector3::new(h.x, h.y, t),
+            Vector3::new(0.0, 0.0, -h.z + t),
+        ),
+        boxed(
+            "+x wall",
+            Vector3::new(t, h.y, h.z),
+            Vector3::new(h.x - t, 0.0, 0.0),
+        ),
+        boxed(
+            "-x wall",
+            Vector3::new(t, h.y, h.z),
+            Vector3::new(-h.x + t, 0.0, 0.0),
+        ),
+        boxed(
+            "+y wall",
+            Vector3::new(h.x - WALL, t, h.z),
+            Vector3::new(0.0, h.y - t, 0.0),
+        ),
+        boxed(
+            "-y wall",
+            Vector3::new(h.x - WALL, t, h.z),
+            Vector3::new(0.0, -h.y + t, 0.0),
+        ),
+    ];
+    if with_knob {
+        out.push(PlacedBody {
+            name: drawer.knob.name.clone(),
+            shape: Shape::Box {
+                half_extents: 0.5 * drawer.knob.size,
+            },
+            world_from_body: drawer.world_from_knob(opening),
+        });
+    }
+    out
+}
+
+/// The drawer's outer box, for carrying it along its rail.
+pub fn outer_shape(drawer: &Drawer) -> Shape {
+    Shape::Box {
+        half_extents: 0.5 * drawer.size,
+    }
+}
+
+/// Inner height of the drawer (from the top of its bottom to its rim), metres.
+pub fn inner_height(drawer: &Drawer) -> f64 {
+    drawer.size.z - WALL
+}
+
+/// Where an object of half height `half_z` is released for the `slot`-th drop into the drawer
+/// at `opening`: over the interior, slots spread along its longer side, its bottom
+/// [`DROP_HEIGHT`] above the rim.
+///
+/// # Errors
+/// When the slot does not fit inside the drawer.
+pub fn drop_point(
+    drawer: &Drawer,
+    opening: f64,
+    slot: usize,
+    half_z: f64,
+) -> Result<Point3<f64>, String> {
+    let inner = Vector3::new(
+        drawer.size.x - 2.0 * WALL,
+        drawer.size.y - 2.0 * WALL,
+        inner_height(drawer),
+    );
+    let k = slot as f64;
+    // 0, +1, -1, +2, -2 ... steps from the centre.
+    let offset = if slot == 0 {
+        0.0
+    } else if slot % 2 == 1 {
+        SLOT_STEP * k.div_euclid(2.0) + SLOT_STEP
+    } else {
+        -SLOT_STEP * (k / 2.0)
+    };
+    let long = inner.x.max(inner.y);
+    if offset.abs() > 0.5 * long - 0.03 {
+        return Err(format!(
+            "no room for a {}th object in drawer '{}' ({:.2} m long inside)",
+            slot + 1,
+            drawer.name,
+            long
+        ));
+    }
+    let local = if inner.x >= inner.y {
+        Point3::new(offset, 0.0, 0.5 * drawer.size.z + DROP_HEIGHT + half_z)
+    } else {
+        Point3::new(0.0, offset, 0.5 * drawer.size.z + DROP_HEIGHT + half_z)
+    };
+    Ok(drawer.world_from_drawer(opening) * local)
+}
+
+/// Where an object released at `released` (centre, world) comes to rest in the drawer at
+/// `opening`: straight down onto the drawer's bottom.
+pub fn rest_point(
+    drawer: &Drawer,
+    opening: f64,
+    released: &Point3<f64>,
+    half_z: f64,
+) -> Point3<f64> {
+    let pose = drawer.world_from_drawer(opening);
+    let mut local = pose.inverse() * released;
+    local.z = -0.5 * drawer.size.z + WALL + REST_GAP + half_z;
+    pose * local
+}
+
+/// How far everything inside the drawer moves when it goes from opening `from` to `to`.
+pub fn shift(drawer: &Drawer, from: f64, to: f64) -> Vector3<f64> {
+    (drawer.clamp_opening(to) - drawer.clamp_opening(from)) * drawer.axis.into_inner()
+}
+
+/// Whether the point lies over the drawer's interior (drawer at `opening`), within `slack`.
+pub fn inside(drawer: &Drawer, opening: f64, p: &Point3<f64>, slack: f64) -> bool {
+    let local = drawer.world_from_drawer(opening).inverse() * p;
+    let h = 0.5 * drawer.size;
+    local.x.abs() <= h.x - WALL + slack
+        && local.y.abs() <= h.y - WALL + slack
+        && local.z >= -h.z - slack
+        && local.z <= h.z + slack
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn drawer() -> Drawer {
+        let text = r#"
+name = "drawer test"
+[[cabinet]]
+name = "cab"
+[[cabinet.part]]
+name = "top"
+kind = "table"
+size = [0.5, 0.6, 0.04]
+position = [1.0, 0.0, 0.5]
+[cabinet.drawer]
+name = "drawer"
+size = [0.4, 0.5, 0.2]
+position = [1.0, 0.0, 0.3]
+open_direction = [-1, 0, 0]
+travel = 0.3
+[cabinet.drawer.knob]
+name = "knob"
+size = [0.03, 0.1, 0.03]
+offset = [-0.215, 0.0, 0.0]
+"#;
+        let scene = Scene::from_toml_str(text, "test").unwrap();
+        scene.cabinets[0].drawer.clone()
+    }
+
+    #[test]
+    fn parts_enclose_an_empty_interior_and_move_with_the_opening() {
+        let d = drawer();
+        let closed = parts(&d, 0.0, true);
+        assert_eq!(closed.len(), 6);
+        let open = parts(&d, 0.3, true);
+        for (a, b) in closed.iter().zip(&open) {
+            let moved = b.world_from_body.translation.vector - a.world_from_body.translation.vector;
+            assert!(
+                (moved - Vector3::new(-0.3, 0.0, 0.0)).norm() < 1e-12,
+                "{}",
+                a.name
+            );
+        }
+        // The interior centre is inside no part.
+        let centre = Point3::new(1.0, 0.0, 0.3);
+        for p in &closed {
+            let local = p.world_from_body.inverse() * centre;
+            let Shape::Box { half_extents: h } = &p.shape else {
+                panic!("boxes only")
+            };
+            assert!(
+                local.x.abs() > h.x || local.y.abs() > h.y || local.z.abs() > h.z,
+                "{} contains the interior centre",
+                p.name
+            );
+        }
+        assert!((knob(&d, 0.3) - Point3::new(0.485, 0.0, 0.3)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn dropped_objects_land_inside_on_the_bottom() {
+        let d = drawer();
+        let p0 = drop_point(&d, 0.3, 0, 0.025).unwrap();
+        assert!((p0 - Point3::new(0.7, 0.0, 0.3 + 0.1 + DROP_HEIGHT + 0.025)).norm() < 1e-12);
+        let p1 = drop_point(&d, 0.3, 1, 0.025).unwrap();
+        assert!((p1.y - 0.1).abs() < 1e-12, "{p1}");
+        assert!(drop_point(&d, 0.3, 5, 0.025).is_err());
+        let rest = rest_point(&d, 0.3, &p1, 0.025);
+        assert!(
+            (rest.z - (0.2 + WALL + REST_GAP + 0.025)).abs() < 1e-12,
+            "{rest}"
+        );
+        assert!(inside(&d, 0.3, &rest, 0.0));
+        assert!(
+            !inside(&d, 0.0, &rest, 0.0),
+            "closed, the drawer has moved away"
+        );
+        let back = rest + shift(&d, 0.3, 0.0);
+        assert!(inside(&d, 0.0, &back, 0.0));
+    }
+}
