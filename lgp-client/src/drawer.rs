@@ -101,8 +101,9 @@ pub fn inner_height(drawer: &Drawer) -> f64 {
 }
 
 /// Where an object of half height `half_z` is released for the `slot`-th drop into the drawer
-/// at `opening`: over the interior, slots spread along its longer side, its bottom
-/// [`DROP_HEIGHT`] above the rim.
+/// at `opening`: over the middle of the part of the interior that has come out of the cabinet
+/// (the last `opening` metres towards the front), slots spread across the drawer from its
+/// centre line, its bottom [`DROP_HEIGHT`] above the rim.
 ///
 /// # Errors
 /// When the slot does not fit inside the drawer.
@@ -112,33 +113,39 @@ pub fn drop_point(
     slot: usize,
     half_z: f64,
 ) -> Result<Point3<f64>, String> {
-    let inner = Vector3::new(
-        drawer.size.x - 2.0 * WALL,
-        drawer.size.y - 2.0 * WALL,
-        inner_height(drawer),
-    );
+    let h = 0.5 * drawer.size;
+    // The opening direction in the drawer frame, and which horizontal axis it runs along.
+    let axis = drawer.world_from_closed.rotation.inverse() * drawer.axis.into_inner();
+    let along_x = axis.x.abs() >= axis.y.abs();
+    let (half_along, half_across, sign) = if along_x {
+        (h.x - WALL, h.y - WALL, axis.x.signum())
+    } else {
+        (h.y - WALL, h.x - WALL, axis.y.signum())
+    };
+    let exposed = drawer.clamp_opening(opening).min(2.0 * half_along);
+    let along = sign * (half_along - 0.5 * exposed.max(0.0));
     let k = slot as f64;
-    // 0, +1, -1, +2, -2 ... steps from the centre.
-    let offset = if slot == 0 {
+    // 0, +1, -1, +2, -2 ... steps from the centre line.
+    let across = if slot == 0 {
         0.0
     } else if slot % 2 == 1 {
         SLOT_STEP * k.div_euclid(2.0) + SLOT_STEP
     } else {
         -SLOT_STEP * (k / 2.0)
     };
-    let long = inner.x.max(inner.y);
-    if offset.abs() > 0.5 * long - 0.03 {
+    if across.abs() > half_across - 0.03 {
         return Err(format!(
-            "no room for a {}th object in drawer '{}' ({:.2} m long inside)",
+            "no room for a {}th object in drawer '{}' ({:.2} m wide inside)",
             slot + 1,
             drawer.name,
-            long
+            2.0 * half_across
         ));
     }
-    let local = if inner.x >= inner.y {
-        Point3::new(offset, 0.0, 0.5 * drawer.size.z + DROP_HEIGHT + half_z)
+    let z = h.z + DROP_HEIGHT + half_z;
+    let local = if along_x {
+        Point3::new(along, across, z)
     } else {
-        Point3::new(0.0, offset, 0.5 * drawer.size.z + DROP_HEIGHT + half_z)
+        Point3::new(across, along, z)
     };
     Ok(drawer.world_from_drawer(opening) * local)
 }
@@ -234,8 +241,11 @@ offset = [-0.215, 0.0, 0.0]
     #[test]
     fn dropped_objects_land_inside_on_the_bottom() {
         let d = drawer();
+        // Open by 0.3 m towards -x: the drop goes over the middle of the 0.3 m that came out,
+        // 0.15 m behind the front wall's inner face (at x = 0.7 - 0.185).
         let p0 = drop_point(&d, 0.3, 0, 0.025).unwrap();
-        assert!((p0 - Point3::new(0.7, 0.0, 0.3 + 0.1 + DROP_HEIGHT + 0.025)).norm() < 1e-12);
+        let expect = Point3::new(0.7 - 0.185 + 0.15, 0.0, 0.3 + 0.1 + DROP_HEIGHT + 0.025);
+        assert!((p0 - expect).norm() < 1e-12, "{p0}");
         let p1 = drop_point(&d, 0.3, 1, 0.025).unwrap();
         assert!((p1.y - 0.1).abs() < 1e-12, "{p1}");
         assert!(drop_point(&d, 0.3, 5, 0.025).is_err());

@@ -367,6 +367,8 @@ fn geometric_once(
         let opts = IkOptions {
             seed_configuration: (!fresh).then(|| prev.clone()),
             alignment: alignment(&c.actions[k]),
+            // The keyframe optimiser keeps this margin: start it from guesses that do.
+            min_clearance: options.optim.margin,
             ..IkOptions::default()
         };
         let ik_seed = (k as u64) ^ restart.map_or(0, |(_, n)| n.wrapping_mul(0x9e37_79b9));

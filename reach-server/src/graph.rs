@@ -587,14 +587,41 @@ impl ReachGraph {
         let mut rng = SmallRng::seed_from_u64(query_seed(self.ws.params().seed, start, goal));
         let mut repairs = Repairs::default();
         let s = self.attach(start, start_q, "start", &mut rng, &mut repairs)?;
-        let g = self.attach(goal, goal_q, "goal", &mut rng, &mut repairs)?;
+        let g = match self.attach(goal, goal_q, "goal", &mut rng, &mut repairs) {
+            Ok(g) => g,
+            Err(e) => {
+                if start_q.is_some() {
+                    self.remove_node(s, false);
+                }
+                return Err(e);
+            }
+        };
+        let out = self.solve_between(s, g, &mut rng, repairs);
+        // Anchored ends are a caller's configurations, not graph knowledge: they leave with the
+        // answer (kept, identical points would pile up query after query).
+        for (i, anchored) in [(g, goal_q.is_some()), (s, start_q.is_some())] {
+            if anchored && self.graph.contains_node(i) {
+                self.remove_node(i, false);
+            }
+        }
+        out
+    }
+
+    /// The planning rounds of a query between attached nodes `s` and `g` (see [`Self::query`]).
+    fn solve_between(
+        &mut self,
+        s: NodeIndex,
+        g: NodeIndex,
+        rng: &mut SmallRng,
+        mut repairs: Repairs,
+    ) -> Result<PathAnswer, QueryError> {
         let max_rounds = self.ws.params().max_replans + 1;
         for round in 0..max_rounds {
             if round > 0 {
                 repairs.replans += 1;
             }
             let Some((path, _)) = shortest_path(&self.graph, s, g) else {
-                if self.rejoin(s, &mut rng, &mut repairs) {
+                if self.rejoin(s, rng, &mut repairs) {
                     continue;
                 }
                 return Err(QueryError::NoPath {
@@ -623,7 +650,7 @@ impl ReachGraph {
             for &(a, b) in &unchecked {
                 if let Some(reason) = self.check_edge_up_to(a, b, Some(COARSE_STATES)) {
                     repairs.edges_checked += 1;
-                    self.reject_edge(a, b, reason, &mut rng, &mut repairs);
+                    self.reject_edge(a, b, reason, rng, &mut repairs);
                     lost.extend([a, b]);
                 }
             }
@@ -637,7 +664,7 @@ impl ReachGraph {
                             }
                         }
                         Some(reason) => {
-                            self.reject_edge(a, b, reason, &mut rng, &mut repairs);
+                            self.reject_edge(a, b, reason, rng, &mut repairs);
                             lost.extend([a, b]);
                             break;
                         }
@@ -650,7 +677,7 @@ impl ReachGraph {
             for n in lost {
                 if self.graph.contains_node(n) && self.graph.neighbors(n).next().is_none() {
                     let keep = n == s || n == g;
-                    self.repair_node(n, keep, &mut rng, &mut repairs);
+                    self.repair_node(n, keep, rng, &mut repairs);
                     if keep && self.graph.neighbors(n).next().is_none() {
                         let which = if n == s { "start" } else { "goal" };
                         return Err(QueryError::NoPath {

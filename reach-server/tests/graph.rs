@@ -388,3 +388,30 @@ fn anchored_query_runs_between_the_given_configurations() {
     let e = g.query_anchored(&pa, &pb, None, Some(&wild)).unwrap_err();
     assert!(e.to_string().contains("limits"), "{e}");
 }
+
+#[test]
+fn anchored_ends_do_not_pile_up_in_the_graph() {
+    let ws = workspace(WALLED);
+    let mut g = built(&ws);
+    let model = ws.model();
+    let (a, b) = (Point3::new(1.4, 0.8, 0.75), Point3::new(1.4, -0.8, 0.75));
+    let plain = g.query(&a, &b).unwrap();
+    let (i, j) = (1, plain.path.len() - 2);
+    let (pa, pb) = (ee(model, &plain.path[i]), ee(model, &plain.path[j]));
+    let before = g.node_count();
+    // The same anchored question many times (a planner asking for the same keyframes on every
+    // seed): each answer runs between the anchors, and the graph does not grow by them.
+    for _ in 0..40 {
+        let r = g
+            .query_anchored(&pa, &pb, Some(&plain.path[i]), Some(&plain.path[j]))
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(r.path.first(), Some(&plain.path[i]));
+        assert_eq!(r.path.last(), Some(&plain.path[j]));
+    }
+    assert!(
+        g.node_count() <= before + 5,
+        "{} nodes before, {} after",
+        before,
+        g.node_count()
+    );
+}

@@ -66,6 +66,11 @@ pub struct IkOptions {
     pub alignment: Option<AxisAlignment>,
     /// Seed configuration for the first attempt (length = dof), e.g. the current robot state.
     pub seed_configuration: Option<Vec<f64>>,
+    /// Smallest distance to the world (and between links) a solution may have, metres (default
+    /// 0: touching-free is enough). A solution closer than this is repaired like a colliding
+    /// one, with at least this clearance. An optimiser that keeps a margin asks for it here, so
+    /// its initial guesses already respect it.
+    pub min_clearance: f64,
 }
 
 impl Default for IkOptions {
@@ -82,6 +87,7 @@ impl Default for IkOptions {
             repair_iterations: 15,
             alignment: None,
             seed_configuration: None,
+            min_clearance: 0.0,
         }
     }
 }
@@ -132,6 +138,16 @@ pub enum IkFailure {
     InCollision {
         /// The colliding pair of the best attempt.
         pair: CollisionPair,
+    },
+    /// The target was reached free of collisions, but not with the requested clearance.
+    #[error("target reachable only {distance:.3} m from {what} (at least {required:.3} m asked)")]
+    TooClose {
+        /// The closest pair of the best attempt, e.g. "tool and table".
+        what: String,
+        /// Its distance, metres.
+        distance: f64,
+        /// [`IkOptions::min_clearance`].
+        required: f64,
     },
     /// The target was reached but the axis alignment could not be met.
     #[error(
@@ -227,6 +243,7 @@ impl<'a> IkSolver<'a> {
         let mut best_miss: Option<(f64, Vec<String>)> = None;
         let mut best_collision: Option<CollisionPair> = None;
         let mut best_angle: Option<f64> = None;
+        let mut best_close: Option<(f64, String)> = None;
         let mut q = vec![0.0; n];
         for attempt in 0..options.attempts.max(1) {
             self.seed(&mut q, target, options, attempt, &mut rng);
@@ -246,13 +263,34 @@ impl<'a> IkSolver<'a> {
             }
             if options.check_collision {
                 self.state.update(self.model, &q);
-                if collision::in_collision(self.model, &mut self.state, self.world) {
+                if collision::in_collision(self.model, &mut self.state, self.world)
+                    || self.too_close(options.min_clearance)
+                {
                     let repaired = self.repair(&mut q, target, options);
                     if !repaired {
                         self.state.update(self.model, &q);
                         if best_collision.is_none() {
                             best_collision =
                                 collision::first_collision(self.model, &mut self.state, self.world);
+                        }
+                        if best_collision.is_none() && self.too_close(options.min_clearance) {
+                            let closest = self
+                                .proximities
+                                .iter()
+                                .min_by(|a, b| a.distance.total_cmp(&b.distance));
+                            if let Some(p) = closest
+                                && best_close.as_ref().is_none_or(|(d, _)| p.distance > *d)
+                            {
+                                let links = &self.model.links;
+                                let other = match p.other {
+                                    ProximityOther::World(b) => self.world.bodies()[b].name.clone(),
+                                    ProximityOther::Robot { link, .. } => links[link].name.clone(),
+                                };
+                                best_close = Some((
+                                    p.distance,
+                                    format!("{} and {other}", links[p.link].name),
+                                ));
+                            }
                         }
                         continue;
                     }
@@ -262,6 +300,13 @@ impl<'a> IkSolver<'a> {
         }
         if let Some(pair) = best_collision {
             return Err(IkFailure::InCollision { pair });
+        }
+        if let Some((distance, what)) = best_close {
+            return Err(IkFailure::TooClose {
+                what,
+                distance,
+                required: options.min_clearance,
+            });
         }
         if let Some(angle) = best_angle {
             return Err(IkFailure::Orientation {
@@ -507,10 +552,26 @@ impl<'a> IkSolver<'a> {
     }
 
     /// Pushes a colliding configuration out of collision while holding the target.
+    /// Whether the state last updated is closer than `min` to anything (`min > 0`).
+    fn too_close(&mut self, min: f64) -> bool {
+        if min <= 0.0 {
+            return false;
+        }
+        collision::proximities(
+            self.model,
+            &mut self.state,
+            self.world,
+            min,
+            &mut self.proximities,
+        );
+        self.proximities.iter().any(|p| p.distance < min)
+    }
+
     fn repair(&mut self, q: &mut [f64], target: &Point3<f64>, options: &IkOptions) -> bool {
         let model = self.model;
         let n = q.len();
-        let margin = options.clearance.max(1e-3);
+        let need = options.min_clearance.max(0.0);
+        let margin = options.clearance.max(1e-3).max(need + 2e-3);
         let mut pj = Matrix3xX::zeros(n);
         let mut pj2 = Matrix3xX::zeros(n);
         for _ in 0..options.repair_iterations {
@@ -522,7 +583,10 @@ impl<'a> IkSolver<'a> {
                 margin,
                 &mut self.proximities,
             );
-            if self.proximities.iter().all(|p| p.distance > 0.0)
+            if self
+                .proximities
+                .iter()
+                .all(|p| p.distance > 0.0 && p.distance >= need)
                 && !collision::in_collision(model, &mut self.state, self.world)
             {
                 let p = self.state.ee_position(model);
@@ -578,6 +642,7 @@ impl<'a> IkSolver<'a> {
         let p = self.state.ee_position(model);
         (p - target).norm() <= options.tolerance
             && !collision::in_collision(model, &mut self.state, self.world)
+            && !self.too_close(need)
     }
 }
 
@@ -693,6 +758,49 @@ mod tests {
             assert!(!collision::in_collision(&m, &mut st, &w), "target {t}");
             assert!(s.error <= 1e-3);
         }
+    }
+
+    #[test]
+    fn min_clearance_keeps_solutions_away_from_the_table() {
+        let m = RobotModel::from_urdf_str(ARM, "tool").expect("loads");
+        let mut w = CollisionWorld::new();
+        w.add(
+            "table",
+            Shape::Box {
+                half_extents: Vector3::new(0.4, 0.4, 0.05),
+            },
+            Isometry3::translation(2.0, 0.0, 0.6),
+        )
+        .expect("valid");
+        let mut ik = IkSolver::new(&m, &w);
+        let opts = IkOptions {
+            min_clearance: 0.03,
+            ..IkOptions::default()
+        };
+        let mut st = FkState::new(&m);
+        let mut near = Vec::new();
+        for (i, t) in [Point3::new(2.0, 0.0, 0.75), Point3::new(1.8, 0.3, 0.76)]
+            .iter()
+            .enumerate()
+        {
+            let s = ik.solve(t, &opts, i as u64).expect("reachable with room");
+            st.update(&m, &s.q);
+            collision::proximities(&m, &mut st, &w, 0.03, &mut near);
+            let closest = near
+                .iter()
+                .map(|p| p.distance)
+                .fold(f64::INFINITY, f64::min);
+            assert!(closest >= 0.03 - 1e-9, "target {t}: {closest} m: {near:?}");
+            assert!(s.error <= 1e-3);
+        }
+        // 8 mm over the table the tool cannot keep 3 cm: refused, saying so; fine without.
+        let low = Point3::new(1.8, 0.3, 0.658);
+        let err = ik.solve(&low, &opts, 0).expect_err("too close");
+        assert!(
+            matches!(&err, IkFailure::TooClose { what, .. } if what.contains("table")),
+            "{err}"
+        );
+        assert!(ik.solve(&low, &IkOptions::default(), 0).is_ok());
     }
 
     #[test]

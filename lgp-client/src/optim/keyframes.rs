@@ -67,57 +67,38 @@ pub fn optimise_keyframes(
         q[2] = robots::model::wrap_angle(q[2]);
     }
     polish(problem, &mut configurations, options);
-    // Final check, keyframe by keyframe.
+    // Final check, keyframe by keyframe. A keyframe the SQP left infeasible falls back to its
+    // own initial guess (as given, or restored onto its target by IK) when that passes: the
+    // keyframes are coupled only through the travel cost, so the others stay valid.
     let mut collider = Collider::new(model);
     let mut errors = Vec::with_capacity(kfs.len());
     let mut clearances = Vec::with_capacity(kfs.len());
-    for (k, ((kf, scene), q)) in kfs.iter().zip(&scenes).zip(&configurations).enumerate() {
-        let fail = |reason: String| OptimFailure::Keyframe {
-            keyframe: k,
-            reason,
-        };
-        let state = collider.state_at(q);
-        let p = state.ee_position(model);
-        let error = (p - kf.target).norm();
-        if error > kf.tolerance {
-            return Err(fail(format!(
-                "end effector stays {error:.3} m from its target (out of reach{})",
-                limits_note(model, q)
-            )));
-        }
-        if let Some(a) = kf.approach {
-            let u = state.ee_pose(model).rotation * a.ee_axis.into_inner();
-            let angle = u.dot(&a.world_axis).clamp(-1.0, 1.0).acos();
-            if angle > a.tolerance + 1e-9 {
-                return Err(fail(format!(
-                    "end-effector axis stays {:.1} degrees from the approach direction \
-                     (tolerance {:.1})",
-                    angle.to_degrees(),
-                    a.tolerance.to_degrees()
-                )));
+    for (k, (kf, scene)) in kfs.iter().zip(&scenes).enumerate() {
+        let verdict = match final_check(&mut collider, kf, scene, &configurations[k], options) {
+            Ok(v) => v,
+            Err(reason) => {
+                let mut guess = kf.initial.clone();
+                guess[2] = robots::model::wrap_angle(guess[2]);
+                let mut restored = guess.clone();
+                restore(problem, k, &mut restored, options);
+                let fallback = [guess, restored].into_iter().find_map(|g| {
+                    final_check(&mut collider, kf, scene, &g, options)
+                        .ok()
+                        .map(|v| (v, g))
+                });
+                let Some((v, q)) = fallback else {
+                    return Err(OptimFailure::Keyframe {
+                        keyframe: k,
+                        reason,
+                    });
+                };
+                tracing::debug!(keyframe = k, "keyframe falls back to its initial guess");
+                configurations[k] = q;
+                v
             }
-        }
-        if let Some((name, v, l)) = model.limit_violations(q).into_iter().next() {
-            return Err(fail(format!(
-                "joint {name} = {v:.4} outside its limits [{:.4}, {:.4}]",
-                l.lower, l.upper
-            )));
-        }
-        if let Some(c) = collider.robot_collision(scene, q, &[], 0.0) {
-            return Err(fail(format!("{} ({:.3} m)", c.pair, c.distance)));
-        }
-        let within = options.margin + options.band;
-        let worst = collider.worst_robot(scene, q, within, options.margin, &[]);
-        if let Some(c) = &worst
-            && c.distance < options.margin - options.clearance_tolerance
-        {
-            return Err(fail(format!(
-                "{} ({:.3} m, below the margin of {:.3} m)",
-                c.pair, c.distance, options.margin
-            )));
-        }
-        errors.push(error);
-        clearances.push(worst.map_or(within, |c| c.distance));
+        };
+        errors.push(verdict.0);
+        clearances.push(verdict.1);
     }
     let cost = keyframe_cost(model, &problem.start, &configurations, options);
     Ok(KeyframeSolution {
@@ -154,6 +135,58 @@ fn check_keyframe(model: &RobotModel, kf: &KeyframeSpec, k: usize) -> Result<(),
     Ok(())
 }
 
+/// The final check of one keyframe: its end-effector error and clearance, or why it fails.
+fn final_check(
+    collider: &mut Collider<'_>,
+    kf: &KeyframeSpec,
+    scene: &PhaseScene,
+    q: &[f64],
+    options: &OptimOptions,
+) -> Result<(f64, f64), String> {
+    let model = collider.model();
+    let state = collider.state_at(q);
+    let p = state.ee_position(model);
+    let error = (p - kf.target).norm();
+    if error > kf.tolerance {
+        return Err(format!(
+            "end effector stays {error:.3} m from its target (out of reach{})",
+            limits_note(model, q)
+        ));
+    }
+    if let Some(a) = kf.approach {
+        let u = state.ee_pose(model).rotation * a.ee_axis.into_inner();
+        let angle = u.dot(&a.world_axis).clamp(-1.0, 1.0).acos();
+        if angle > a.tolerance + 1e-9 {
+            return Err(format!(
+                "end-effector axis stays {:.1} degrees from the approach direction \
+                 (tolerance {:.1})",
+                angle.to_degrees(),
+                a.tolerance.to_degrees()
+            ));
+        }
+    }
+    if let Some((name, v, l)) = model.limit_violations(q).into_iter().next() {
+        return Err(format!(
+            "joint {name} = {v:.4} outside its limits [{:.4}, {:.4}]",
+            l.lower, l.upper
+        ));
+    }
+    if let Some(c) = collider.robot_collision(scene, q, &[], 0.0) {
+        return Err(format!("{} ({:.3} m)", c.pair, c.distance));
+    }
+    let within = options.margin + options.band;
+    let worst = collider.worst_robot(scene, q, within, options.margin, &[]);
+    if let Some(c) = &worst
+        && c.distance < options.margin - options.clearance_tolerance
+    {
+        return Err(format!(
+            "{} ({:.3} m, below the margin of {:.3} m)",
+            c.pair, c.distance, options.margin
+        ));
+    }
+    Ok((error, worst.map_or(within, |c| c.distance)))
+}
+
 /// Feasibility restoration after the SQP: a keyframe whose end effector is still outside its
 /// tolerance (the joint SQP can stop with a few millimetres left when neighbouring keyframes
 /// pull on it through the travel cost) is moved onto its target by damped least-squares IK
@@ -173,30 +206,40 @@ fn polish(problem: &KeyframeProblem<'_>, configurations: &mut [Vec<f64>], option
         if (state.ee_position(model) - kf.target).norm() <= kf.tolerance {
             continue;
         }
-        let mut world = problem.world.clone();
-        if kf.geometry.placed.iter().any(|b| {
-            world
-                .add(&b.name, b.shape.clone(), b.world_from_body)
-                .is_err()
-        }) {
-            continue;
-        }
-        let opts = IkOptions {
-            tolerance: 0.5 * kf.tolerance,
-            attempts: 1,
-            rest_gain: 0.0,
-            clearance: options.margin,
-            alignment: kf.approach.map(|a| AxisAlignment {
-                tolerance: 0.9 * a.tolerance,
-                ..a
-            }),
-            seed_configuration: Some(q.clone()),
-            ..IkOptions::default()
-        };
-        if let Ok(s) = IkSolver::new(model, &world).solve(&kf.target, &opts, k as u64) {
-            tracing::debug!(keyframe = k, "keyframe restored onto its target by IK");
-            *q = s.q;
-        }
+        restore(problem, k, q, options);
+    }
+}
+
+/// Moves keyframe `k`'s configuration `q` onto its target by damped least-squares IK started
+/// from `q`, holding the approach axis and keeping clear of the keyframe's world by the margin;
+/// leaves `q` as it is when that fails.
+fn restore(problem: &KeyframeProblem<'_>, k: usize, q: &mut Vec<f64>, options: &OptimOptions) {
+    let model = problem.model;
+    let kf = &problem.keyframes[k];
+    let mut world = problem.world.clone();
+    if kf.geometry.placed.iter().any(|b| {
+        world
+            .add(&b.name, b.shape.clone(), b.world_from_body)
+            .is_err()
+    }) {
+        return;
+    }
+    let opts = IkOptions {
+        tolerance: 0.5 * kf.tolerance,
+        attempts: 1,
+        rest_gain: 0.0,
+        clearance: options.margin,
+        min_clearance: options.margin,
+        alignment: kf.approach.map(|a| AxisAlignment {
+            tolerance: 0.9 * a.tolerance,
+            ..a
+        }),
+        seed_configuration: Some(q.clone()),
+        ..IkOptions::default()
+    };
+    if let Ok(s) = IkSolver::new(model, &world).solve(&kf.target, &opts, k as u64) {
+        tracing::debug!(keyframe = k, "keyframe restored onto its target by IK");
+        *q = s.q;
     }
 }
 
