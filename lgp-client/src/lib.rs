@@ -2,6 +2,7 @@
 //! reachability costs, keyframe optimisation, full-path optimisation), with an independent
 //! verifier and plan output.
 
+pub mod bench;
 pub mod optim;
 pub mod oracle;
 pub mod pddl;

@@ -5,11 +5,15 @@
 //! an answer), 1 on bad input (unreadable or malformed files, unknown names, invalid numbers),
 //! 2 on a command-line usage error.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
 
 use clap::{Args, Parser, Subcommand};
+use lgp::oracle::{Grpc, InProcess, OracleError, ReachOracle};
 use nalgebra::Point3;
+use reach_server::store::{MemoryStore, SledStore, Store};
+use reach_server::{Engine, Workspace};
 use robots::{CollisionWorld, IkOptions, IkSolver, LoadOptions, RobotModel, Scene};
 use serde_json::json;
 
@@ -31,6 +35,38 @@ enum Command {
     Robot(RobotCommand),
     /// Plan a scenario end to end and write plan.json and plan.svg.
     Plan(PlanArgs),
+    /// Plan a scenario for many seeds in each mode; write runs.csv, runs.json, summary.md and
+    /// bench.svg.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, Args)]
+struct BenchArgs {
+    /// Scenario file (as for `lgp plan`).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Runs per mode: seeds first-seed .. first-seed + runs - 1.
+    #[arg(long, default_value_t = 100)]
+    runs: u64,
+    /// First seed of the scenario's randomisation.
+    #[arg(long, default_value_t = 1)]
+    first_seed: u64,
+    /// Modes to run, comma-separated, in this order: `rlgp`, `baseline`.
+    #[arg(long, default_value = "rlgp,baseline")]
+    modes: String,
+    /// A running reach-server (e.g. http://127.0.0.1:50051); default: the graph in-process.
+    #[arg(long)]
+    server: Option<String>,
+    /// Solution-library directory for the in-process graph (default: in memory).
+    #[arg(long, conflicts_with = "server")]
+    db: Option<PathBuf>,
+    /// Threads per mode, sharing the one graph. With more than one, rlgp results can depend on
+    /// the order in which the threads repaired the graph.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Output folder (created if missing).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -231,16 +267,81 @@ fn ik(args: &IkArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
-    use std::sync::Arc;
+/// Where the planner's reachability answers come from, opened once per command: the graph
+/// in-process (one engine shared by every thread) or a running server (one connection per
+/// thread, since a [`Grpc`] oracle holds its own runtime).
+#[derive(Debug)]
+enum ReachSource {
+    InProcess(Arc<Engine>),
+    Server {
+        url: String,
+        signature: String,
+        /// The connection that checked the server, handed to the first taker.
+        first: Mutex<Option<Box<Grpc>>>,
+    },
+}
 
+impl ReachSource {
+    /// Connects to `server` (checking that it serves `ws`), or opens the in-process engine
+    /// over `db` (default: in memory) and builds its graph unless the store already holds it.
+    fn open(
+        ws: &Arc<Workspace>,
+        server: Option<&str>,
+        db: Option<&Path>,
+    ) -> anyhow::Result<ReachSource> {
+        if let Some(url) = server {
+            let grpc = Grpc::connect(url, Some(ws.signature()))?;
+            return Ok(ReachSource::Server {
+                url: url.to_string(),
+                signature: ws.signature().to_string(),
+                first: Mutex::new(Some(Box::new(grpc))),
+            });
+        }
+        let store: Arc<dyn Store> = match db {
+            Some(dir) => Arc::new(SledStore::open(dir)?),
+            None => Arc::new(MemoryStore::new()),
+        };
+        let engine = Engine::open(Arc::clone(ws), store)?;
+        let built = std::time::Instant::now();
+        let report = engine.build(&mut |_| {})?;
+        if report.samples > 0 {
+            eprintln!(
+                "reachability graph: {} nodes, {} edges, built in {:.0} ms",
+                report.nodes,
+                report.edges,
+                built.elapsed().as_secs_f64() * 1e3
+            );
+        }
+        Ok(ReachSource::InProcess(Arc::new(engine)))
+    }
+
+    /// An oracle for one thread.
+    fn oracle(&self) -> Result<Box<dyn ReachOracle + Send>, OracleError> {
+        match self {
+            ReachSource::InProcess(engine) => Ok(Box::new(InProcess::new(Arc::clone(engine)))),
+            ReachSource::Server {
+                url,
+                signature,
+                first,
+            } => {
+                let taken = first
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .take();
+                match taken {
+                    Some(grpc) => Ok(grpc),
+                    None => Ok(Box::new(Grpc::connect(url, Some(signature))?)),
+                }
+            }
+        }
+    }
+}
+
+fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     use anyhow::Context;
-    use lgp::oracle::{Grpc, InProcess, ReachOracle};
     use lgp::plan::{PlanOptions, plan};
     use lgp::search::Mode;
     use lgp::task::Task;
-    use reach_server::Engine;
-    use reach_server::store::{MemoryStore, SledStore, Store};
 
     let t0 = std::time::Instant::now();
     let task = Task::load(&a.scenario, a.seed)?;
@@ -256,32 +357,13 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         task.scene.objects.len(),
         task.problem.goal.positive.len()
     );
-    let oracle: Box<dyn ReachOracle> = match &a.server {
-        Some(url) => Box::new(Grpc::connect(url, Some(task.workspace.signature()))?),
-        None => {
-            let store: Arc<dyn Store> = match &a.db {
-                Some(dir) => Arc::new(SledStore::open(dir)?),
-                None => Arc::new(MemoryStore::new()),
-            };
-            let engine = Engine::open(Arc::clone(&task.workspace), store)?;
-            let built = std::time::Instant::now();
-            let report = engine.build(&mut |_| {})?;
-            if report.samples > 0 {
-                eprintln!(
-                    "reachability graph: {} nodes, {} edges, built in {:.0} ms",
-                    report.nodes,
-                    report.edges,
-                    built.elapsed().as_secs_f64() * 1e3
-                );
-            }
-            Box::new(InProcess::new(Arc::new(engine)))
-        }
-    };
+    let oracle =
+        ReachSource::open(&task.workspace, a.server.as_deref(), a.db.as_deref())?.oracle()?;
     let options = PlanOptions {
         mode,
         ..PlanOptions::default()
     };
-    let result = plan(&task, Some(oracle.as_ref()), &options);
+    let result = plan(&task, Some(oracle.as_ref() as &dyn ReachOracle), &options);
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create the output folder {}", a.out.display()))?;
     let json_path = a.out.join("plan.json");
@@ -342,6 +424,150 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
+    use std::io::IsTerminal;
+
+    use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+    use lgp::bench::{self, BenchConfig, Progress};
+    use lgp::plan::PlanOptions;
+    use lgp::search::Mode;
+
+    // Options first: a typo costs no graph build.
+    let modes = bench::parse_modes(&a.modes)?;
+    let seeds = bench::seeds(a.first_seed, a.runs)?;
+    if a.jobs == 0 {
+        anyhow::bail!("--jobs must be at least 1 (got 0)");
+    }
+    let ws = bench::prepare(&a.scenario, a.first_seed)?;
+    // The output folder before the runs, so a bad --out does not waste a bench.
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| anyhow::anyhow!("cannot create the output folder {}: {e}", a.out.display()))?;
+    let name = ws.scene().name.clone();
+    eprintln!(
+        "scenario {name}: {} runs per mode (seeds {}..={}), modes {}, {} job(s)",
+        a.runs,
+        seeds.start,
+        seeds.end - 1,
+        a.modes,
+        a.jobs
+    );
+    // Baseline runs ask the graph nothing: it is opened only for rlgp.
+    let source = if modes.contains(&Mode::Rlgp) {
+        Some(ReachSource::open(
+            &ws,
+            a.server.as_deref(),
+            a.db.as_deref(),
+        )?)
+    } else {
+        None
+    };
+    let reachability = match (&source, &a.server, &a.db) {
+        (None, _, _) => "not used (baseline only)".to_string(),
+        (Some(_), Some(url), _) => format!("reach-server at {url}"),
+        (Some(_), None, Some(db)) => format!("in-process, library in {}", db.display()),
+        (Some(_), None, None) => "in-process, in memory".to_string(),
+    };
+    let config = BenchConfig {
+        scenario: a.scenario.clone(),
+        modes: modes.clone(),
+        seeds: seeds.clone(),
+        jobs: a.jobs,
+        plan: PlanOptions::default(),
+    };
+
+    let multi = MultiProgress::with_draw_target(if std::io::stderr().is_terminal() {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    });
+    let style = ProgressStyle::with_template("{msg:<24} [{bar:30}] {elapsed}")
+        .map(|s| s.progress_chars("=> "))
+        .unwrap_or_else(|_| ProgressStyle::default_bar());
+    let bars: Vec<(Mode, ProgressBar)> = modes
+        .iter()
+        .map(|&m| {
+            let bar = multi.add(ProgressBar::new(a.runs).with_style(style.clone()));
+            bar.set_message(format!("{} 0/{} ok 0", m.as_str(), a.runs));
+            (m, bar)
+        })
+        .collect();
+    let progress = |p: &Progress| {
+        if let Some((_, bar)) = bars.iter().find(|(m, _)| *m == p.mode) {
+            bar.set_position(p.done);
+            bar.set_message(format!(
+                "{} {}/{} ok {}",
+                p.mode.as_str(),
+                p.done,
+                p.total,
+                p.ok
+            ));
+            if p.done == p.total {
+                bar.finish();
+            }
+        }
+    };
+    let make = || -> Result<Box<dyn ReachOracle + Send>, String> {
+        match &source {
+            Some(s) => s.oracle().map_err(|e| e.to_string()),
+            None => Err("no reachability graph was opened".to_string()),
+        }
+    };
+    let factory: &bench::OracleFactory<'_> = &make;
+    let rows = bench::run(&config, &name, source.as_ref().map(|_| factory), &progress)?;
+    for (_, bar) in &bars {
+        bar.finish();
+    }
+    if let Some(ReachSource::InProcess(engine)) = &source {
+        // Keep the repairs of this bench with its library when there is a --db.
+        engine.flush()?;
+    }
+
+    let summaries = bench::summarise(&rows, &modes);
+    let args: Vec<String> = std::env::args().collect();
+    let ctx = bench::SummaryContext {
+        scenario_file: a.scenario.display().to_string(),
+        scenario: name,
+        date: bench::utc_timestamp(
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        ),
+        // What `nproc` prints: the processors this process may use.
+        nproc: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+        cpu: cpu_model(),
+        reachability,
+        seeds,
+        jobs: a.jobs,
+        command: bench::command_line(&args),
+        cwd: std::env::current_dir()
+            .map(|d| d.display().to_string())
+            .unwrap_or_else(|_| ".".to_string()),
+    };
+    let written = bench::write_outputs(&a.out, &rows, &summaries, &ctx)?;
+    print!("{}", bench::summary_table(&summaries));
+    println!(
+        "planning time over all runs (failed ones included); path length and steps over \
+         successful runs"
+    );
+    println!(
+        "wrote {}, {}, {} and {}",
+        written.csv.display(),
+        written.json.display(),
+        written.summary.display(),
+        written.svg.display()
+    );
+    Ok(())
+}
+
+/// The processor's model name from /proc/cpuinfo, when there is one.
+fn cpu_model() -> Option<String> {
+    let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    text.lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, v)| v.trim().to_string())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
@@ -355,6 +581,7 @@ fn main() -> ExitCode {
         Command::Robot(RobotCommand::Inspect(a)) => inspect(a),
         Command::Robot(RobotCommand::Ik(a)) => ik(a),
         Command::Plan(a) => plan_command(a),
+        Command::Bench(a) => bench_command(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

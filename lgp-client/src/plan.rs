@@ -69,6 +69,9 @@ pub struct Metrics {
     pub library_hits: usize,
     /// Candidates the geometric levels tried.
     pub candidates_tried: usize,
+    /// Of which reached full-path optimisation (level 3); a retry from straight lines counts
+    /// within the same candidate.
+    pub path_optimisations: usize,
     /// Symbolic nodes expanded.
     pub expanded: usize,
     /// Waypoint paths asked of the graph (level 3, phases whose straight line collides).
@@ -237,6 +240,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     out.metrics.verify_s = geo.verify_s;
     out.metrics.waypoint_queries = geo.waypoint_queries;
     out.metrics.straight_phases = geo.straight_phases;
+    out.metrics.path_optimisations = geo.path_optimisations;
     out.metrics.expanded = search.stats.expanded;
     finish(out, t0, Some(search.stats))
 }
@@ -481,6 +485,7 @@ fn geometric(
         keyframes: kf.configurations.clone(),
         phases,
     };
+    stats.path_optimisations += 1;
     let mut solved = optim::optimise_path(&problem, &options.optim);
     let graph_initialised = problem.phases.iter().any(|p| !p.waypoints.is_empty());
     if solved.is_err() && graph_initialised {
@@ -539,6 +544,7 @@ fn geometric(
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct GeometricStats {
     waypoint_queries: usize,
+    path_optimisations: usize,
     straight_phases: usize,
     keyframes_s: f64,
     path_s: f64,
