@@ -76,6 +76,9 @@ pub struct Metrics {
     pub library_hits: usize,
     /// Candidates the geometric levels tried.
     pub candidates_tried: usize,
+    /// Of which reached full-path optimisation (level 3); a retry from straight lines counts
+    /// within the same candidate.
+    pub path_optimisations: usize,
     /// Symbolic nodes expanded.
     pub expanded: usize,
     /// Candidate retries with a fresh stance for a failing keyframe.
@@ -247,6 +250,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     out.metrics.waypoint_queries = geo.waypoint_queries;
     out.metrics.restarts = geo.restarts;
     out.metrics.straight_phases = geo.straight_phases;
+    out.metrics.path_optimisations = geo.path_optimisations;
     out.metrics.expanded = search.stats.expanded;
     finish(out, t0, Some(search.stats))
 }
@@ -525,6 +529,7 @@ fn geometric_once(
         keyframes,
         phases,
     };
+    stats.path_optimisations += 1;
     let mut solved = optim::optimise_path(&problem, &options.optim);
     let graph_initialised = problem
         .phases
@@ -611,6 +616,7 @@ pub fn realise(
 struct GeometricStats {
     restarts: usize,
     waypoint_queries: usize,
+    path_optimisations: usize,
     straight_phases: usize,
     keyframes_s: f64,
     path_s: f64,
