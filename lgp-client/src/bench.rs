@@ -32,7 +32,7 @@ use crate::search::Mode;
 use crate::task::{Task, TaskError};
 
 /// The columns of `runs.csv`, in order (the fields of [`Row`]).
-pub const COLUMNS: [&str; 20] = [
+pub const COLUMNS: [&str; 22] = [
     "scenario",
     "mode",
     "seed",
@@ -43,6 +43,8 @@ pub const COLUMNS: [&str; 20] = [
     "expanded",
     "candidates_tried",
     "path_optimisations",
+    "restarts",
+    "cost",
     "heuristic_queries",
     "library_hits",
     "waypoint_queries",
@@ -193,13 +195,17 @@ pub struct Row {
     pub candidates_tried: usize,
     /// Candidates whose keyframes were solved and whose full path was optimised (level 3).
     pub path_optimisations: usize,
+    /// Candidate retries with a fresh stance for a failing keyframe.
+    pub restarts: usize,
+    /// Smoothness cost of the returned trajectory (0 when it failed).
+    pub cost: f64,
     /// Reachability pairs asked by the search.
     pub heuristic_queries: usize,
     /// Of which from the solution library.
     pub library_hits: usize,
     /// Waypoint paths asked of the graph.
     pub waypoint_queries: usize,
-    /// Phases whose straight line between keyframes was already collision-free.
+    /// Phases solved from the straight line between their keyframes.
     pub straight_phases: usize,
     /// Time in the symbolic search, seconds.
     pub search_s: f64,
@@ -231,6 +237,8 @@ impl Row {
             expanded: m.expanded,
             candidates_tried: m.candidates_tried,
             path_optimisations: m.path_optimisations,
+            restarts: m.restarts,
+            cost: m.cost,
             heuristic_queries: m.heuristic_queries,
             library_hits: m.library_hits,
             waypoint_queries: m.waypoint_queries,
@@ -266,6 +274,8 @@ impl Row {
             expanded: 0,
             candidates_tried: 0,
             path_optimisations: 0,
+            restarts: 0,
+            cost: 0.0,
             heuristic_queries: 0,
             library_hits: 0,
             waypoint_queries: 0,
@@ -1089,10 +1099,10 @@ mod tests {
         assert_eq!(records.len(), 2);
         assert_eq!(&records[0][2], "7");
         assert_eq!(&records[0][3], "false");
-        assert_eq!(&records[0][19], r.failure_reason.as_str());
+        assert_eq!(&records[0][21], r.failure_reason.as_str());
         // No planning time for a task that could not be generated.
         assert_eq!(&records[1][4], "");
-        assert_eq!(&records[1][18], TASK_FAILURE);
+        assert_eq!(&records[1][20], TASK_FAILURE);
         let empty = runs_csv(&[]).unwrap();
         assert_eq!(empty.trim_end(), COLUMNS.join(","));
     }

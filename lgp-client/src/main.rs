@@ -88,6 +88,10 @@ struct PlanArgs {
     /// Output folder for plan.json and plan.svg (created if missing).
     #[arg(long, default_value = "plan-out")]
     out: PathBuf,
+    /// Keep trying further action sequences for this many seconds and return the verified plan
+    /// of least path cost (default: the first verified plan).
+    #[arg(long, value_name = "SECONDS")]
+    anytime: Option<f64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -359,8 +363,14 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     );
     let oracle =
         ReachSource::open(&task.workspace, a.server.as_deref(), a.db.as_deref())?.oracle()?;
+    let anytime = match a.anytime {
+        None => None,
+        Some(s) if s.is_finite() && s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+        Some(s) => anyhow::bail!("--anytime must be a positive number of seconds, got {s}"),
+    };
     let options = PlanOptions {
         mode,
+        anytime,
         ..PlanOptions::default()
     };
     let result = plan(&task, Some(oracle.as_ref() as &dyn ReachOracle), &options);

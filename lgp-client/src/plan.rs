@@ -36,6 +36,10 @@ pub struct PlanOptions {
     pub optim: OptimOptions,
     /// Verifier settings (1 cm, 1 degree).
     pub verify: VerifyOptions,
+    /// Anytime planning: keep trying further candidates until this much time has passed since
+    /// the request (or `max_candidates` are tried), and return the verified plan of least path
+    /// cost. `None` (the default): the first verified plan.
+    pub anytime: Option<std::time::Duration>,
 }
 
 impl Default for PlanOptions {
@@ -48,6 +52,7 @@ impl Default for PlanOptions {
             target_tolerance: 0.003,
             optim: OptimOptions::default(),
             verify: VerifyOptions::default(),
+            anytime: None,
         }
     }
 }
@@ -76,6 +81,8 @@ pub struct Metrics {
     pub library_hits: usize,
     /// Candidates the geometric levels tried.
     pub candidates_tried: usize,
+    /// Smoothness cost of the returned trajectory (`optim::path_cost`), 0 without one.
+    pub cost: f64,
     /// Of which reached full-path optimisation (level 3); a retry from straight lines counts
     /// within the same candidate.
     pub path_optimisations: usize,
@@ -83,9 +90,10 @@ pub struct Metrics {
     pub expanded: usize,
     /// Candidate retries with a fresh stance for a failing keyframe.
     pub restarts: usize,
-    /// Waypoint paths asked of the graph (level 3, phases whose straight line collides).
+    /// Waypoint paths asked of the graph (level 3: phases the optimiser could not make
+    /// collision-free from a straight line).
     pub waypoint_queries: usize,
-    /// Phases whose straight line between keyframes was already collision-free.
+    /// Phases solved from the straight line between their keyframes.
     pub straight_phases: usize,
     /// Time in the symbolic search (including its reachability questions), seconds.
     pub search_s: f64,
@@ -177,6 +185,8 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         }
     };
     let mut tried = 0;
+    // The best verified plan so far: (path cost, actions, trajectory, report).
+    let mut best: Option<(f64, Vec<PlanAction>, Trajectory, VerifyReport)> = None;
     let mut geo = GeometricStats::default();
     let mut search_s = 0.0;
     while tried < options.max_candidates {
@@ -212,7 +222,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
             }
         };
         tried += 1;
-        out.actions = candidate
+        let actions: Vec<PlanAction> = candidate
             .actions
             .iter()
             .map(|a| PlanAction {
@@ -222,11 +232,16 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
             .collect();
         match geometric(task, &candidate, &q0, oracle, options, &mut geo) {
             Ok((traj, report)) => {
-                out.success = true;
-                out.failure = None;
-                out.trajectory = Some(traj);
-                out.report = Some(report);
-                break;
+                let cost = optim::path_cost(model, &traj, &options.optim);
+                let better = best.as_ref().is_none_or(|(c, ..)| cost < *c);
+                tracing::info!(candidate = tried, cost, better, "candidate verified");
+                if better {
+                    best = Some((cost, actions, traj, report));
+                }
+                let within = options.anytime.is_some_and(|budget| t0.elapsed() < budget);
+                if !within {
+                    break;
+                }
             }
             Err(boxed) => {
                 let (failure, traj, report) = *boxed;
@@ -236,11 +251,28 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     failure.reason,
                     failure.level
                 );
-                out.failure = Some(failure);
-                out.trajectory = traj;
-                out.report = report;
+                if best.is_none() {
+                    out.actions = actions;
+                    out.failure = Some(failure);
+                    out.trajectory = traj;
+                    out.report = report;
+                }
+                if options
+                    .anytime
+                    .is_some_and(|budget| best.is_some() && t0.elapsed() >= budget)
+                {
+                    break;
+                }
             }
         }
+    }
+    if let Some((cost, actions, traj, report)) = best {
+        out.success = true;
+        out.failure = None;
+        out.actions = actions;
+        out.trajectory = Some(traj);
+        out.report = Some(report);
+        out.metrics.cost = cost;
     }
     out.metrics.candidates_tried = tried;
     out.metrics.search_s = search_s;
@@ -496,19 +528,9 @@ fn geometric_once(
             }
             _ => {
                 let geometry = walk.geometry(task, drawer, &skip, false);
-                let from_ee = if k == 0 { ee0 } else { c.targets[k - 1] };
-                let waypoints = initial_waypoints(
-                    task,
-                    oracle,
-                    &geometry,
-                    (&from_q, &keyframes[k]),
-                    (&from_ee, &c.targets[k]),
-                    &options.verify,
-                    stats,
-                );
                 PathPhase {
                     geometry,
-                    waypoints,
+                    waypoints: Vec::new(),
                     fixed: false,
                 }
             }
@@ -530,20 +552,47 @@ fn geometric_once(
         phases,
     };
     stats.path_optimisations += 1;
+    // Every free phase starts from the straight line between its keyframes (the shortest there
+    // is). In rlgp mode a phase the optimiser cannot make collision-free from there is solved
+    // again from the graph's path between its two keyframes (anchored, shortcut), once.
     let mut solved = optim::optimise_path(&problem, &options.optim);
-    let graph_initialised = problem
-        .phases
-        .iter()
-        .any(|p| !p.fixed && !p.waypoints.is_empty());
-    if solved.is_err() && graph_initialised {
-        // The graph's waypoints join the keyframes only approximately; when the path cannot be
-        // made collision-free from them, try straight lines before giving up the candidate.
-        tracing::info!("path from the graph's waypoints failed; retrying from straight lines");
-        for p in problem.phases.iter_mut().filter(|p| !p.fixed) {
-            p.waypoints.clear();
+    let mut from_graph = vec![false; problem.phases.len()];
+    while let (Err(optim::OptimFailure::Phase { phase: p, .. }), Some(_)) = (&solved, oracle) {
+        let p = *p;
+        if from_graph[p] || problem.phases[p].fixed {
+            break;
         }
+        from_graph[p] = true;
+        let from_q = if p == 0 {
+            q0.to_vec()
+        } else {
+            problem.keyframes[p - 1].clone()
+        };
+        let from_ee = if p == 0 { ee0 } else { c.targets[p - 1] };
+        let waypoints = graph_waypoints(
+            task,
+            oracle,
+            &problem.phases[p].geometry,
+            (&from_q, &problem.keyframes[p]),
+            (&from_ee, &c.targets[p]),
+            &options.verify,
+            stats,
+        );
+        if waypoints.is_empty() {
+            break;
+        }
+        tracing::info!(
+            phase = p,
+            "path failed from a straight line; retrying from the graph"
+        );
+        problem.phases[p].waypoints = waypoints;
         solved = optim::optimise_path(&problem, &options.optim);
     }
+    stats.straight_phases += problem
+        .phases
+        .iter()
+        .filter(|p| !p.fixed && p.waypoints.is_empty())
+        .count();
     let traj = solved.map_err(|e| {
         let idx = match &e {
             optim::OptimFailure::Phase { phase, .. } => Some(*phase),
@@ -623,13 +672,11 @@ struct GeometricStats {
     verify_s: f64,
 }
 
-/// The initial path of one phase, from `q.0` to `q.1` (end-effector targets `ee`): nothing (a
-/// straight line) when the straight line is already collision-free; otherwise, in rlgp mode,
-/// the graph's waypoints between the two targets, shortcut greedily so the path leaves each
-/// point for the farthest later one it can reach in a straight line. The shortcut also joins
-/// the solved keyframes to the graph path where they can see it, instead of at the graph's own
-/// endpoint solutions, which may stand on another side of a table.
-fn initial_waypoints(
+/// The graph's path for one phase, from `q.0` to `q.1` (end-effector targets `ee`), anchored at
+/// the two solved keyframes and shortcut greedily, so the path leaves each point for the
+/// farthest later one it can reach in a straight line (`checker`'s resolution). Empty when the
+/// graph has no path.
+fn graph_waypoints(
     task: &Task,
     oracle: Option<&dyn ReachOracle>,
     geometry: &PhaseGeometry,
@@ -640,10 +687,6 @@ fn initial_waypoints(
 ) -> Vec<Vec<f64>> {
     let model = task.workspace.model();
     let mut checker = SegmentChecker::new(model, task.workspace.world(), geometry, verify);
-    if checker.free(q.0, q.1) {
-        stats.straight_phases += 1;
-        return Vec::new();
-    }
     let Some(oracle) = oracle else {
         return Vec::new();
     };

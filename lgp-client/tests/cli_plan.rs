@@ -91,3 +91,47 @@ fn bad_scenarios_are_one_readable_line() {
     let o = lgp(&["plan", "scenarios/pick_place.toml", "--mode", "fast"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn anytime_keeps_the_cheapest_verified_plan_and_checks_its_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("anytime");
+    let o = lgp(&[
+        "plan",
+        "scenarios/pick_place.toml",
+        "--seed",
+        "2",
+        "--mode",
+        "baseline",
+        "--anytime",
+        "1.5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(v["success"], true, "{}", v["failure"]);
+    let m = &v["metrics"];
+    // It went on past the first verified candidate, and kept one no dearer than the first.
+    assert!(m["candidates_tried"].as_u64().unwrap() >= 2, "{m}");
+    assert!(m["cost"].as_f64().unwrap() > 0.0, "{m}");
+    let first = plan("baseline", "2", &dir.path().join("first"));
+    assert!(
+        m["cost"].as_f64().unwrap() <= first["metrics"]["cost"].as_f64().unwrap() + 1e-9,
+        "anytime {m} vs first {}",
+        first["metrics"]
+    );
+
+    let bad = lgp(&[
+        "plan",
+        "scenarios/pick_place.toml",
+        "--anytime",
+        "0",
+        "--out",
+        dir.path().join("bad").to_str().unwrap(),
+    ]);
+    assert!(!bad.status.success());
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("--anytime must be a positive number"), "{err}");
+}
