@@ -69,9 +69,14 @@ const CACHED_GOAL: [f64; 3] = [0.0, 1.9, 0.8];
 
 type Pair = (Point3<f64>, Point3<f64>);
 
+/// The PR2 sorting world with the paper's 200 nodes (the scenario file itself asks for more,
+/// for planning), so the figures compare with the paper's graph and with earlier runs.
 fn workspace() -> Arc<Workspace> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/sorting.toml");
-    Arc::new(Workspace::load(&path).expect("the PR2 sorting scenario loads"))
+    let ws = Workspace::load(&path).expect("the PR2 sorting scenario loads");
+    let mut params = ws.params().clone();
+    params.n_nodes = 200;
+    Arc::new(Workspace::new(ws.model_arc(), ws.scene().clone(), params).expect("valid parameters"))
 }
 
 fn random_point(rng: &mut SmallRng) -> Point3<f64> {
