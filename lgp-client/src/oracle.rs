@@ -25,6 +25,9 @@ pub struct Reach {
     pub reason: String,
     /// Whether the answer came from the solution library.
     pub from_library: bool,
+    /// Whether both points can be reached at all (an infinite cost with `reachable` means the
+    /// graph has no path as it stands).
+    pub reachable: bool,
 }
 
 /// A waypoint path between two end-effector positions.
@@ -130,6 +133,7 @@ impl ReachOracle for InProcess {
                 cost: a.cost,
                 reason: a.reason,
                 from_library: a.from_library,
+                reachable: a.reachable,
             })
             .collect())
     }
@@ -260,6 +264,11 @@ impl ReachOracle for Grpc {
                 cost,
                 reason: r.reasons.get(i).cloned().unwrap_or_default(),
                 from_library: r.from_library.get(i).copied().unwrap_or(false),
+                reachable: r
+                    .points_reachable
+                    .get(i)
+                    .copied()
+                    .unwrap_or(cost.is_finite()),
             })
             .collect())
     }

@@ -5,8 +5,9 @@
 //! the end effector from the previous action's target to this action's target:
 //!
 //! - [`Mode::Rlgp`]: the reachability graph's path cost (`heuristicCost`), asked in one batch for
-//!   all successors of a node; an unreachable target prunes the successor (and its reason is kept
-//!   to explain a failure);
+//!   all successors of a node; a target the robot cannot reach prunes the successor (and its
+//!   reason is kept to explain a failure); two reachable points the graph cannot join as it
+//!   stands cost three times their distance plus 2, so such steps come last but are not lost;
 //! - [`Mode::Baseline`]: the straight-line distance (the RHH-LGP-style heuristic).
 //!
 //! Nodes come out cheapest first; every node that satisfies the goal is a candidate for the
@@ -74,7 +75,16 @@ pub struct SearchStats {
     pub library_hits: usize,
     /// Successors pruned as unreachable.
     pub pruned: usize,
+    /// Transitions costed by an estimate because the graph had no path between two reachable
+    /// points.
+    pub estimated: usize,
 }
+
+/// A transition between two reachable points that the graph cannot join costs this many times
+/// the straight-line distance ...
+const NO_PATH_FACTOR: f64 = 3.0;
+/// ... plus this.
+const NO_PATH_OFFSET: f64 = 2.0;
 
 /// Why the search stopped without a candidate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -274,7 +284,20 @@ impl<'a> Search<'a> {
                 self.stats.heuristic_queries += pairs.len();
                 let answers = oracle.heuristic(&pairs)?;
                 self.stats.library_hits += answers.iter().filter(|a| a.from_library).count();
-                answers.into_iter().map(|a| (a.cost, a.reason)).collect()
+                answers
+                    .into_iter()
+                    .zip(&pairs)
+                    .map(|(a, (s, t))| {
+                        if a.cost.is_finite() || !a.reachable {
+                            return (a.cost, a.reason);
+                        }
+                        // Both ends reachable, but the graph as it stands has no path (its
+                        // repairs cut the neighbourhood off): an estimate well above what a
+                        // graph path would cost, so such steps come last but are not lost.
+                        self.stats.estimated += 1;
+                        (NO_PATH_FACTOR * (t - s).norm() + NO_PATH_OFFSET, a.reason)
+                    })
+                    .collect()
             }
             _ => succ
                 .iter()

@@ -135,6 +135,8 @@ def test_heuristic_reachable_and_unreachable(
     assert h.costs[1] == math.inf and "table" in h.reasons[1]
     assert h.costs[2] == pytest.approx(first.cost) and h.reasons[2] == ""
     assert h.reachable.tolist() == [True, False, True]
+    # Inside the table no configuration reaches: the point itself is unreachable.
+    assert h.points_reachable.tolist() == [True, False, True]
     # The same batch as an (n, 2, 3) array.
     arr = np.array([[a, b], [a, INSIDE_TABLE]])
     h2 = client.heuristic(arr)

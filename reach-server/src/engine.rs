@@ -72,6 +72,8 @@ pub struct HeuristicAnswer {
     pub reason: String,
     /// Whether the answer came from the library.
     pub from_library: bool,
+    /// Whether both points can be reached (false only for an IK-unreachable point).
+    pub reachable: bool,
 }
 
 /// Latency summary, microseconds.
@@ -403,9 +405,11 @@ impl Engine {
                     cost: r.cost,
                     reason: String::new(),
                     from_library: r.from_library,
+                    reachable: true,
                 }),
                 Err(EngineError::Query(e)) => out.push(HeuristicAnswer {
                     cost: f64::INFINITY,
+                    reachable: !matches!(e, crate::graph::QueryError::Unreachable { .. }),
                     reason: e.to_string(),
                     from_library: false,
                 }),

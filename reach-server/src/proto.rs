@@ -173,6 +173,7 @@ impl FromIterator<crate::engine::HeuristicAnswer> for QueryHeuristicResponse {
             out.costs.push(a.cost);
             out.reasons.push(a.reason);
             out.from_library.push(a.from_library);
+            out.points_reachable.push(a.reachable);
         }
         out
     }
@@ -282,6 +283,7 @@ mod tests {
             costs: vec![1.5, f64::INFINITY],
             reasons: vec![String::new(), "goal is unreachable: x".to_string()],
             from_library: vec![true, false],
+            points_reachable: vec![true, false],
         };
         let back = QueryHeuristicResponse::decode(r.encode_to_vec().as_slice()).expect("decodes");
         assert_eq!(back, r);

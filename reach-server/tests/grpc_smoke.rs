@@ -200,6 +200,11 @@ async fn smoke() {
     assert!(h.reasons[0].is_empty() && h.from_library[0]);
     assert!(h.costs[1].is_infinite() && h.costs[1] > 0.0, "{h:?}");
     assert!(!h.reasons[1].is_empty());
+    assert_eq!(
+        h.points_reachable,
+        [true, false],
+        "the second goal cannot be reached at all"
+    );
 
     // Bad requests.
     let nan = client

@@ -304,6 +304,7 @@ class ReachClient:
         costs: list[float] = []
         reasons: list[str] = []
         from_library: list[bool] = []
+        points_reachable: list[bool] = []
         chunks = range(0, max(len(messages), 1), MAX_HEURISTIC_PAIRS)
         for lo in chunks:
             chunk = messages[lo : lo + MAX_HEURISTIC_PAIRS]
@@ -317,10 +318,12 @@ class ReachClient:
             costs.extend(r.costs)
             reasons.extend(r.reasons)
             from_library.extend(r.from_library)
+            points_reachable.extend(r.points_reachable)
         return Heuristic(
             costs=np.array(costs, dtype=np.float64),
             reasons=reasons,
             from_library=np.array(from_library, dtype=bool),
+            points_reachable=np.array(points_reachable, dtype=bool),
         )
 
     @staticmethod

@@ -113,6 +113,9 @@ class Heuristic:
     reasons: list[str]
     #: Whether each answer came from the solution library, shape (n,) bool.
     from_library: np.ndarray
+    #: Whether both points of each pair can be reached by the robot at all, shape (n,) bool.
+    #: ``inf`` with ``True`` here: the graph as it stands has no path (no proof none exists).
+    points_reachable: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def reachable(self) -> np.ndarray:

@@ -186,14 +186,16 @@ class QueryHeuristicRequest(_message.Message):
     def __init__(self, workspace_signature: _Optional[str] = ..., pairs: _Optional[_Iterable[_Union[PointPair, _Mapping]]] = ...) -> None: ...
 
 class QueryHeuristicResponse(_message.Message):
-    __slots__ = ("costs", "reasons", "from_library")
+    __slots__ = ("costs", "reasons", "from_library", "points_reachable")
     COSTS_FIELD_NUMBER: _ClassVar[int]
     REASONS_FIELD_NUMBER: _ClassVar[int]
     FROM_LIBRARY_FIELD_NUMBER: _ClassVar[int]
+    POINTS_REACHABLE_FIELD_NUMBER: _ClassVar[int]
     costs: _containers.RepeatedScalarFieldContainer[float]
     reasons: _containers.RepeatedScalarFieldContainer[str]
     from_library: _containers.RepeatedScalarFieldContainer[bool]
-    def __init__(self, costs: _Optional[_Iterable[float]] = ..., reasons: _Optional[_Iterable[str]] = ..., from_library: _Optional[_Iterable[bool]] = ...) -> None: ...
+    points_reachable: _containers.RepeatedScalarFieldContainer[bool]
+    def __init__(self, costs: _Optional[_Iterable[float]] = ..., reasons: _Optional[_Iterable[str]] = ..., from_library: _Optional[_Iterable[bool]] = ..., points_reachable: _Optional[_Iterable[bool]] = ...) -> None: ...
 
 class GetGraphRequest(_message.Message):
     __slots__ = ("workspace_signature",)
