@@ -553,46 +553,61 @@ fn geometric_once(
     };
     stats.path_optimisations += 1;
     // Every free phase starts from the straight line between its keyframes (the shortest there
-    // is). In rlgp mode a phase the optimiser cannot make collision-free from there is solved
-    // again from the graph's path between its two keyframes (anchored, shortcut), once.
-    let mut solved = optim::optimise_path(&problem, &options.optim);
-    let mut from_graph = vec![false; problem.phases.len()];
-    while let (Err(optim::OptimFailure::Phase { phase: p, .. }), Some(_)) = (&solved, oracle) {
-        let p = *p;
-        if from_graph[p] || problem.phases[p].fixed {
-            break;
+    // is). In rlgp mode the phases the optimiser cannot make collision-free from there are
+    // solved again, alone, from the graph's path between their two keyframes (anchored,
+    // shortcut).
+    let all: Vec<usize> = (0..problem.phases.len()).collect();
+    let mut solved = optim::optimise_phases(&problem, &options.optim, &all);
+    if let (Ok(results), Some(_)) = (&mut solved, oracle) {
+        let mut retry = Vec::new();
+        for (p, r) in results.iter().enumerate() {
+            if r.is_ok() || problem.phases[p].fixed {
+                continue;
+            }
+            let from_q = if p == 0 {
+                q0.to_vec()
+            } else {
+                problem.keyframes[p - 1].clone()
+            };
+            let from_ee = if p == 0 { ee0 } else { c.targets[p - 1] };
+            let waypoints = graph_waypoints(
+                task,
+                oracle,
+                &problem.phases[p].geometry,
+                (&from_q, &problem.keyframes[p]),
+                (&from_ee, &c.targets[p]),
+                &options.verify,
+                stats,
+            );
+            if !waypoints.is_empty() {
+                problem.phases[p].waypoints = waypoints;
+                retry.push(p);
+            }
         }
-        from_graph[p] = true;
-        let from_q = if p == 0 {
-            q0.to_vec()
-        } else {
-            problem.keyframes[p - 1].clone()
-        };
-        let from_ee = if p == 0 { ee0 } else { c.targets[p - 1] };
-        let waypoints = graph_waypoints(
-            task,
-            oracle,
-            &problem.phases[p].geometry,
-            (&from_q, &problem.keyframes[p]),
-            (&from_ee, &c.targets[p]),
-            &options.verify,
-            stats,
-        );
-        if waypoints.is_empty() {
-            break;
+        if !retry.is_empty() {
+            tracing::info!(?retry, "phases failed from straight lines; retrying from the graph");
+            match optim::optimise_phases(&problem, &options.optim, &retry) {
+                Ok(again) => {
+                    for (p, r) in retry.iter().zip(again) {
+                        results[*p] = r;
+                    }
+                }
+                Err(e) => solved = Err(e),
+            }
         }
-        tracing::info!(
-            phase = p,
-            "path failed from a straight line; retrying from the graph"
-        );
-        problem.phases[p].waypoints = waypoints;
-        solved = optim::optimise_path(&problem, &options.optim);
     }
     stats.straight_phases += problem
         .phases
         .iter()
         .filter(|p| !p.fixed && p.waypoints.is_empty())
         .count();
+    let solved = solved.and_then(|results| {
+        let mut phases = Vec::with_capacity(results.len());
+        for r in results {
+            phases.push(r?);
+        }
+        Ok(optim::assemble_path(model, &problem.start, phases))
+    });
     let traj = solved.map_err(|e| {
         let idx = match &e {
             optim::OptimFailure::Phase { phase, .. } => Some(*phase),

@@ -89,7 +89,7 @@ use robots::{CollisionWorld, RobotModel};
 use crate::trajectory::PhaseGeometry;
 
 pub use keyframes::optimise_keyframes;
-pub use path::{initial_path, optimise_path, path_cost};
+pub use path::{assemble_path, initial_path, optimise_path, optimise_phases, path_cost};
 
 /// Settings of both optimisers. `Default` gives the documented values.
 #[derive(Debug, Clone, PartialEq)]

@@ -27,20 +27,46 @@ pub fn optimise_path(
     problem: &PathProblem<'_>,
     options: &OptimOptions,
 ) -> Result<Trajectory, OptimFailure> {
+    let all: Vec<usize> = (0..problem.phases.len()).collect();
+    let mut phases = Vec::with_capacity(all.len());
+    for r in optimise_phases(problem, options, &all)? {
+        phases.push(r?);
+    }
+    Ok(assemble(problem.model, &problem.start, phases))
+}
+
+/// Optimises only the phases `only` of `problem` (each as [`optimise_path`] does), returning
+/// each one's points or failure in the order asked. A caller that changes the initial guess of
+/// a failed phase re-solves just that phase, then joins the phases with [`assemble_path`].
+///
+/// # Errors
+/// [`OptimFailure::Invalid`] for malformed input or a phase index out of range.
+pub fn optimise_phases(
+    problem: &PathProblem<'_>,
+    options: &OptimOptions,
+    only: &[usize],
+) -> Result<Vec<Result<Vec<Vec<f64>>, OptimFailure>>, OptimFailure> {
+    if let Some(&k) = only.iter().find(|&&k| k >= problem.phases.len()) {
+        return Err(OptimFailure::Invalid(format!(
+            "phase {k} asked, the problem has {}",
+            problem.phases.len()
+        )));
+    }
     let setups = prepare(problem, options)?;
     let model = problem.model;
-    let count = setups.len();
+    let count = only.len();
     let results: Vec<Mutex<Option<PhaseResult>>> = (0..count).map(|_| Mutex::new(None)).collect();
     let next = AtomicUsize::new(0);
     let work = || {
         let mut collider = Collider::new(model);
         loop {
-            let k = next.fetch_add(1, Ordering::Relaxed);
-            if k >= count {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            if i >= count {
                 break;
             }
+            let k = only[i];
             let r = solve_phase(&mut collider, &setups[k], k, options);
-            if let Ok(mut slot) = results[k].lock() {
+            if let Ok(mut slot) = results[i].lock() {
                 *slot = Some(r);
             }
         }
@@ -61,18 +87,24 @@ pub fn optimise_path(
     } else {
         work();
     }
-    let mut phases = Vec::with_capacity(count);
-    for (k, slot) in results.into_iter().enumerate() {
-        let r = slot.into_inner().ok().flatten().unwrap_or_else(|| {
-            Err(OptimFailure::Phase {
-                phase: k,
-                step: 0,
-                reason: "the phase solver did not finish".into(),
+    Ok(results
+        .into_iter()
+        .zip(only)
+        .map(|(slot, &k)| {
+            slot.into_inner().ok().flatten().unwrap_or_else(|| {
+                Err(OptimFailure::Phase {
+                    phase: k,
+                    step: 0,
+                    reason: "the phase solver did not finish".into(),
+                })
             })
-        });
-        phases.push(r?);
-    }
-    Ok(assemble(model, &problem.start, phases))
+        })
+        .collect())
+}
+
+/// Joins solved phases (each from its start to its keyframe) into one trajectory, yaw wrapped.
+pub fn assemble_path(model: &RobotModel, start: &[f64], phases: Vec<Vec<Vec<f64>>>) -> Trajectory {
+    assemble(model, start, phases)
 }
 
 /// The initial guess [`optimise_path`] starts from, as a trajectory (the baseline: waypoints
