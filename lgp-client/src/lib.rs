@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod drawer;
+pub mod graph_svg;
 pub mod optim;
 pub mod oracle;
 pub mod pddl;

@@ -38,6 +38,24 @@ enum Command {
     /// Plan a scenario for many seeds in each mode; write runs.csv, runs.json, summary.md and
     /// bench.svg.
     Bench(BenchArgs),
+    /// Draw a scenario's reachability graph top-down before and after a set of path queries
+    /// (the paper's Fig. 7) as one SVG.
+    Graph(GraphArgs),
+}
+
+#[derive(Debug, Args)]
+struct GraphArgs {
+    /// Scenario file (as for `lgp plan`).
+    scenario: PathBuf,
+    /// Path queries between the two pictures: object centres to tray centres (or table tops).
+    #[arg(long, default_value_t = 20)]
+    queries: usize,
+    /// Seed of the scenario's randomisation and of the query targets.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The SVG file to write (its folder is created if missing).
+    #[arg(long, default_value = "graph.svg")]
+    out: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -569,6 +587,70 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    use lgp::graph_svg::{GraphDiff, QueryTally, graph_svg, query_targets};
+    use lgp::task::Task;
+
+    if a.queries == 0 {
+        anyhow::bail!("--queries must be at least 1 (got 0)");
+    }
+    let task = Task::load(&a.scenario, a.seed)?;
+    let targets = query_targets(&task.scene, a.queries, a.seed);
+    if targets.is_empty() {
+        anyhow::bail!(
+            "scenario {} has no object or no tray or table to query between",
+            task.name
+        );
+    }
+    let ReachSource::InProcess(engine) = ReachSource::open(&task.workspace, None, None)? else {
+        anyhow::bail!("the graph picture needs the graph in-process");
+    };
+    let before = engine.snapshot();
+    let mut tally = QueryTally {
+        asked: targets.len(),
+        ..QueryTally::default()
+    };
+    for (from, to) in &targets {
+        match engine.query_path(from, to) {
+            Ok(_) => tally.answered += 1,
+            Err(e) => {
+                tally.failed += 1;
+                tracing::debug!("query {from} -> {to} failed: {e}");
+            }
+        }
+    }
+    let after = engine.snapshot();
+    let diff = GraphDiff::between(&before, &after);
+    let title = format!(
+        "{} (seed {}): reachability graph before and after {} queries",
+        task.name, a.seed, tally.asked
+    );
+    let svg = graph_svg(&task.scene, &before, &after, &tally, &title);
+    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
+    }
+    std::fs::write(&a.out, svg).with_context(|| format!("cannot write {}", a.out.display()))?;
+    println!(
+        "graph {}: before {} nodes {} edges; after {} queries ({} answered, {} failed) {} nodes {} edges, {} nodes and {} edges added, {} edges and {} nodes removed; wrote {}",
+        task.name,
+        before.nodes.len(),
+        before.edges.len(),
+        tally.asked,
+        tally.answered,
+        tally.failed,
+        after.nodes.len(),
+        after.edges.len(),
+        diff.added_nodes.len(),
+        diff.added_edges.len(),
+        diff.removed_edges.len(),
+        diff.removed_nodes.len(),
+        a.out.display()
+    );
+    Ok(())
+}
+
 /// The processor's model name from /proc/cpuinfo, when there is one.
 fn cpu_model() -> Option<String> {
     let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
@@ -592,6 +674,7 @@ fn main() -> ExitCode {
         Command::Robot(RobotCommand::Ik(a)) => ik(a),
         Command::Plan(a) => plan_command(a),
         Command::Bench(a) => bench_command(a),
+        Command::Graph(a) => graph_command(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

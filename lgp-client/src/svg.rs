@@ -57,48 +57,21 @@ pub fn plan_svg(
     let items = scene_items(scene);
     let base: Vec<Option<(f64, f64)>> = traj.points.iter().map(|q| base_xy(q)).collect();
 
-    // Bounds of everything drawn.
-    let mut lo = (f64::INFINITY, f64::INFINITY);
-    let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
-    let mut grow = |x: f64, y: f64| {
-        if x.is_finite() && y.is_finite() {
-            lo = (lo.0.min(x), lo.1.min(y));
-            hi = (hi.0.max(x), hi.1.max(y));
-        }
-    };
-    for item in &items {
-        for (x, y) in item.footprint.outline() {
-            grow(x, y);
-        }
-    }
-    for &(x, y) in base.iter().flatten() {
-        grow(x, y);
-    }
-    if !lo.0.is_finite() {
-        lo = (-1.0, -1.0);
-        hi = (1.0, 1.0);
-    }
-    let (mut xmin, mut ymin) = (lo.0 - MARGIN_M, lo.1 - MARGIN_M);
-    let (mut xmax, mut ymax) = (hi.0 + MARGIN_M, hi.1 + MARGIN_M);
-    // At least 2 m each way, centred.
-    for (a, b) in [(&mut xmin, &mut xmax), (&mut ymin, &mut ymax)] {
-        let w = *b - *a;
-        if w < 2.0 {
-            let c = 0.5 * (*a + *b);
-            *a = c - 1.0;
-            *b = c + 1.0;
-        }
-    }
-    let scale = (MAP_PX / (xmax - xmin).max(ymax - ymin)).clamp(40.0, 250.0);
+    let outline = items
+        .iter()
+        .flat_map(|item| item.footprint.outline())
+        .chain(base.iter().flatten().copied());
+    let bounds = Bounds::fit(outline);
+    let scale = bounds.scale_for(MAP_PX);
     let view = View {
-        xmin,
-        ymax,
+        xmin: bounds.xmin,
+        ymax: bounds.ymax,
         scale,
         ox: PAD,
         oy: TITLE_H + PAD * 0.5,
     };
-    let map_w = (xmax - xmin) * scale;
-    let map_h = (ymax - ymin) * scale;
+    let map_w = bounds.width() * scale;
+    let map_h = bounds.height() * scale;
     let width = PAD + map_w + PAD * 0.5 + LEGEND_W;
     let height = view.oy + map_h + BOTTOM_H;
 
@@ -117,58 +90,8 @@ pub fn plan_svg(
         height.ceil()
     );
 
-    // Map frame and grid.
-    let _ = writeln!(
-        s,
-        r##"<rect class="map" x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#fbfbf8" stroke="#999999" stroke-width="1"/>"##,
-        view.ox, view.oy, map_w, map_h
-    );
-    let _ = writeln!(s, r##"<g class="grid" font-size="10" fill="#666666">"##);
-    let mut x = xmin.ceil();
-    while x <= xmax {
-        let px = view.x(x);
-        let stroke = if x == 0.0 { "#bbbbbb" } else { "#e2e2e2" };
-        let _ = writeln!(
-            s,
-            r#"<line x1="{px:.1}" y1="{:.1}" x2="{px:.1}" y2="{:.1}" stroke="{stroke}" stroke-width="1"/>"#,
-            view.oy,
-            view.oy + map_h
-        );
-        let _ = writeln!(
-            s,
-            r#"<text x="{px:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
-            view.oy + map_h + 12.0,
-            fmt_metre(x)
-        );
-        x += 1.0;
-    }
-    let mut y = ymin.ceil();
-    while y <= ymax {
-        let py = view.y(y);
-        let stroke = if y == 0.0 { "#bbbbbb" } else { "#e2e2e2" };
-        let _ = writeln!(
-            s,
-            r#"<line x1="{:.1}" y1="{py:.1}" x2="{:.1}" y2="{py:.1}" stroke="{stroke}" stroke-width="1"/>"#,
-            view.ox,
-            view.ox + map_w
-        );
-        let _ = writeln!(
-            s,
-            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
-            view.ox - 4.0,
-            py + 3.5,
-            fmt_metre(y)
-        );
-        y += 1.0;
-    }
-    let _ = writeln!(s, "</g>");
-
-    // Scene, lowest tops first so that what lies on top stays visible; objects last.
-    let _ = writeln!(s, r#"<g class="scene">"#);
-    for item in &items {
-        draw_item(&mut s, &view, item);
-    }
-    let _ = writeln!(s, "</g>");
+    draw_grid(&mut s, &view, &bounds);
+    draw_scene(&mut s, &view, &items);
 
     // Base path, split where points are unusable.
     let _ = writeln!(s, r#"<g class="path">"#);
@@ -275,21 +198,7 @@ pub fn plan_svg(
     }
 
     // Scale bar below the map.
-    let bar_y = view.oy + map_h + 30.0;
-    let bar_x = view.ox;
-    let _ = writeln!(
-        s,
-        r##"<g class="scale-bar" stroke="#222222" stroke-width="2" font-size="11" fill="#222222"><line x1="{bar_x:.1}" y1="{bar_y:.1}" x2="{:.1}" y2="{bar_y:.1}"/><line x1="{bar_x:.1}" y1="{:.1}" x2="{bar_x:.1}" y2="{:.1}"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><text x="{:.1}" y="{:.1}" stroke="none">1 m</text></g>"##,
-        bar_x + scale,
-        bar_y - 4.0,
-        bar_y + 4.0,
-        bar_x + scale,
-        bar_y - 4.0,
-        bar_x + scale,
-        bar_y + 4.0,
-        bar_x + scale + 6.0,
-        bar_y + 4.0
-    );
+    draw_scale_bar(&mut s, view.ox, view.oy + map_h + 30.0, scale);
 
     // Title.
     let _ = writeln!(
@@ -324,24 +233,159 @@ pub fn write_plan_svg(
     std::fs::write(path, plan_svg(scene, traj, report, title))
 }
 
+/// World bounds of a map, metres: the content with a margin, at least 2 m each way.
+pub(crate) struct Bounds {
+    pub(crate) xmin: f64,
+    pub(crate) xmax: f64,
+    pub(crate) ymin: f64,
+    pub(crate) ymax: f64,
+}
+
+impl Bounds {
+    /// The bounds of `points` (non-finite ones ignored) grown by [`MARGIN_M`], widened to at
+    /// least 2 m each way about their centre; -1..1 both ways when there is no point.
+    pub(crate) fn fit(points: impl IntoIterator<Item = (f64, f64)>) -> Bounds {
+        let mut lo = (f64::INFINITY, f64::INFINITY);
+        let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for (x, y) in points {
+            if x.is_finite() && y.is_finite() {
+                lo = (lo.0.min(x), lo.1.min(y));
+                hi = (hi.0.max(x), hi.1.max(y));
+            }
+        }
+        if !lo.0.is_finite() {
+            lo = (-1.0, -1.0);
+            hi = (1.0, 1.0);
+        }
+        let (mut xmin, mut ymin) = (lo.0 - MARGIN_M, lo.1 - MARGIN_M);
+        let (mut xmax, mut ymax) = (hi.0 + MARGIN_M, hi.1 + MARGIN_M);
+        for (a, b) in [(&mut xmin, &mut xmax), (&mut ymin, &mut ymax)] {
+            let w = *b - *a;
+            if w < 2.0 {
+                let c = 0.5 * (*a + *b);
+                *a = c - 1.0;
+                *b = c + 1.0;
+            }
+        }
+        Bounds {
+            xmin,
+            xmax,
+            ymin,
+            ymax,
+        }
+    }
+
+    /// Width, metres.
+    pub(crate) fn width(&self) -> f64 {
+        self.xmax - self.xmin
+    }
+
+    /// Height, metres.
+    pub(crate) fn height(&self) -> f64 {
+        self.ymax - self.ymin
+    }
+
+    /// Pixels per metre for a map whose longest side is about `map_px` pixels.
+    pub(crate) fn scale_for(&self, map_px: f64) -> f64 {
+        (map_px / self.width().max(self.height())).clamp(40.0, 250.0)
+    }
+}
+
+/// The map frame and its metre grid with axis labels.
+pub(crate) fn draw_grid(s: &mut String, view: &View, b: &Bounds) {
+    let map_w = b.width() * view.scale;
+    let map_h = b.height() * view.scale;
+    let _ = writeln!(
+        s,
+        r##"<rect class="map" x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#fbfbf8" stroke="#999999" stroke-width="1"/>"##,
+        view.ox, view.oy, map_w, map_h
+    );
+    let _ = writeln!(s, r##"<g class="grid" font-size="10" fill="#666666">"##);
+    let mut x = b.xmin.ceil();
+    while x <= b.xmax {
+        let px = view.x(x);
+        let stroke = if x == 0.0 { "#bbbbbb" } else { "#e2e2e2" };
+        let _ = writeln!(
+            s,
+            r#"<line x1="{px:.1}" y1="{:.1}" x2="{px:.1}" y2="{:.1}" stroke="{stroke}" stroke-width="1"/>"#,
+            view.oy,
+            view.oy + map_h
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{px:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            view.oy + map_h + 12.0,
+            fmt_metre(x)
+        );
+        x += 1.0;
+    }
+    let mut y = b.ymin.ceil();
+    while y <= b.ymax {
+        let py = view.y(y);
+        let stroke = if y == 0.0 { "#bbbbbb" } else { "#e2e2e2" };
+        let _ = writeln!(
+            s,
+            r#"<line x1="{:.1}" y1="{py:.1}" x2="{:.1}" y2="{py:.1}" stroke="{stroke}" stroke-width="1"/>"#,
+            view.ox,
+            view.ox + map_w
+        );
+        let _ = writeln!(
+            s,
+            r#"<text x="{:.1}" y="{:.1}" text-anchor="end">{}</text>"#,
+            view.ox - 4.0,
+            py + 3.5,
+            fmt_metre(y)
+        );
+        y += 1.0;
+    }
+    let _ = writeln!(s, "</g>");
+}
+
+/// The scene's items (from [`scene_items`], in their drawing order) as one group.
+pub(crate) fn draw_scene(s: &mut String, view: &View, items: &[Item]) {
+    // Lowest tops first so that what lies on top stays visible; objects last.
+    let _ = writeln!(s, r#"<g class="scene">"#);
+    for item in items {
+        draw_item(s, view, item);
+    }
+    let _ = writeln!(s, "</g>");
+}
+
+/// A 1 m scale bar starting at pixel `(x, y)`.
+pub(crate) fn draw_scale_bar(s: &mut String, x: f64, y: f64, scale: f64) {
+    let _ = writeln!(
+        s,
+        r##"<g class="scale-bar" stroke="#222222" stroke-width="2" font-size="11" fill="#222222"><line x1="{x:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}"/><line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}"/><line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}"/><text x="{:.1}" y="{:.1}" stroke="none">1 m</text></g>"##,
+        x + scale,
+        y - 4.0,
+        y + 4.0,
+        x + scale,
+        y - 4.0,
+        x + scale,
+        y + 4.0,
+        x + scale + 6.0,
+        y + 4.0
+    );
+}
+
 /// World-to-pixel mapping (y flipped).
-struct View {
-    xmin: f64,
-    ymax: f64,
-    scale: f64,
-    ox: f64,
-    oy: f64,
+pub(crate) struct View {
+    pub(crate) xmin: f64,
+    pub(crate) ymax: f64,
+    pub(crate) scale: f64,
+    pub(crate) ox: f64,
+    pub(crate) oy: f64,
 }
 
 impl View {
-    fn x(&self, x: f64) -> f64 {
+    pub(crate) fn x(&self, x: f64) -> f64 {
         self.ox + (x - self.xmin) * self.scale
     }
-    fn y(&self, y: f64) -> f64 {
+    pub(crate) fn y(&self, y: f64) -> f64 {
         self.oy + (self.ymax - y) * self.scale
     }
     /// `x,y x,y ...` in pixels.
-    fn points(&self, pts: &[(f64, f64)]) -> String {
+    pub(crate) fn points(&self, pts: &[(f64, f64)]) -> String {
         let mut out = String::with_capacity(pts.len() * 14);
         for (i, &(x, y)) in pts.iter().enumerate() {
             if i > 0 {
@@ -354,19 +398,19 @@ impl View {
 }
 
 /// A scene element to draw.
-struct Item {
+pub(crate) struct Item {
     name: String,
     /// Height of the top of its world bounding box (drawing order).
     top: f64,
     /// A movable object (drawn last, at least a few pixels, with its name).
     object: bool,
-    kind: &'static str,
-    colour: [f64; 3],
-    footprint: Footprint,
+    pub(crate) kind: &'static str,
+    pub(crate) colour: [f64; 3],
+    pub(crate) footprint: Footprint,
 }
 
 /// The xy outline of a shape.
-enum Footprint {
+pub(crate) enum Footprint {
     /// A rectangle rotated by `yaw` about its centre.
     Rect {
         cx: f64,
@@ -383,7 +427,7 @@ enum Footprint {
 
 impl Footprint {
     /// Points whose bounding box is the footprint's.
-    fn outline(&self) -> Vec<(f64, f64)> {
+    pub(crate) fn outline(&self) -> Vec<(f64, f64)> {
         match self {
             Footprint::Rect { cx, cy, w, h, yaw } => rect_corners(*cx, *cy, *w, *h, *yaw),
             Footprint::Circle { cx, cy, r } => {
@@ -529,7 +573,9 @@ fn convex_hull(mut pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     hull
 }
 
-fn scene_items(scene: &Scene) -> Vec<Item> {
+/// The scene's tables, walls, obstacles, cabinet parts, drawers, trays and objects, in drawing
+/// order (lowest tops first, objects last).
+pub(crate) fn scene_items(scene: &Scene) -> Vec<Item> {
     let item =
         |name: &str, kind: &'static str, shape: &Shape, pose: &Isometry3<f64>, colour: &Colour| {
             Item {
@@ -602,7 +648,7 @@ fn scene_items(scene: &Scene) -> Vec<Item> {
 }
 
 /// Top of the world bounding box of `shape` at `pose`.
-fn shape_top(shape: &Shape, pose: &Isometry3<f64>) -> f64 {
+pub(crate) fn shape_top(shape: &Shape, pose: &Isometry3<f64>) -> f64 {
     let (centre, half) = shape.local_aabb();
     let r = pose.rotation.to_rotation_matrix();
     (pose * centre).z + (0..3).map(|i| r[(2, i)].abs() * half[i]).sum::<f64>()
@@ -854,7 +900,7 @@ fn base_xy(q: &[f64]) -> Option<(f64, f64)> {
 }
 
 /// `rgb(r,g,b)` of a colour with components in `[0, 1]`, scaled by `factor` (darker below 1).
-fn rgb(c: [f64; 3], factor: f64) -> String {
+pub(crate) fn rgb(c: [f64; 3], factor: f64) -> String {
     let v = |x: f64| {
         let x = if x.is_finite() { x } else { 0.5 };
         (x * factor).clamp(0.0, 1.0) * 255.0
@@ -873,7 +919,7 @@ fn fmt_metre(v: f64) -> String {
 }
 
 /// Escapes text for XML content and attribute values; drops characters XML 1.0 forbids.
-fn esc(text: &str) -> String {
+pub(crate) fn esc(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for c in text.chars() {
         match c {
