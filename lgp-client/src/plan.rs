@@ -585,7 +585,10 @@ fn geometric_once(
             }
         }
         if !retry.is_empty() {
-            tracing::info!(?retry, "phases failed from straight lines; retrying from the graph");
+            tracing::info!(
+                ?retry,
+                "phases failed from straight lines; retrying from the graph"
+            );
             match optim::optimise_phases(&problem, &options.optim, &retry) {
                 Ok(again) => {
                     for (p, r) in retry.iter().zip(again) {
