@@ -89,7 +89,9 @@ use robots::{CollisionWorld, RobotModel};
 use crate::trajectory::PhaseGeometry;
 
 pub use keyframes::optimise_keyframes;
-pub use path::{assemble_path, initial_path, optimise_path, optimise_phases, path_cost};
+pub use path::{
+    PhaseResult, assemble_path, initial_path, optimise_path, optimise_phases, path_cost,
+};
 
 /// Settings of both optimisers. `Default` gives the documented values.
 #[derive(Debug, Clone, PartialEq)]

@@ -45,7 +45,7 @@ pub fn optimise_phases(
     problem: &PathProblem<'_>,
     options: &OptimOptions,
     only: &[usize],
-) -> Result<Vec<Result<Vec<Vec<f64>>, OptimFailure>>, OptimFailure> {
+) -> Result<Vec<PhaseResult>, OptimFailure> {
     if let Some(&k) = only.iter().find(|&&k| k >= problem.phases.len()) {
         return Err(OptimFailure::Invalid(format!(
             "phase {k} asked, the problem has {}",
@@ -158,7 +158,8 @@ pub fn path_cost(model: &RobotModel, trajectory: &Trajectory, options: &OptimOpt
 }
 
 /// The points of one solved phase, or why it failed.
-type PhaseResult = Result<Vec<Vec<f64>>, OptimFailure>;
+/// One phase's points (from its start to its keyframe), or why it failed.
+pub type PhaseResult = Result<Vec<Vec<f64>>, OptimFailure>;
 
 /// Everything one phase needs.
 struct PhaseSetup {
