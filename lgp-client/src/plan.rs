@@ -443,8 +443,7 @@ fn geometric_once(
         for (k, a) in c.actions.iter().enumerate() {
             // At the keyframe itself only what the hand closes round is exempt: what the
             // previous action let go of is behind it by then.
-            let mut skip = exempt(c, k, knob_name.as_deref());
-            skip.retain(|n| exempt_at_keyframe(c, k, knob_name.as_deref()).contains(n));
+            let skip = exempt_at_keyframe(c, k, knob_name.as_deref());
             let geometry = if is_rail(&a.name) {
                 // At the keyframe the drawer has moved and the hand holds its knob.
                 let mut after = walk.clone();
@@ -758,19 +757,7 @@ fn graph_waypoints(
 /// picks and the knob that action `k` takes or moves (the hand closes round them), and the
 /// object action `k - 1` placed or dropped and the knob it let go of (the hand opens round them).
 fn exempt(c: &Candidate, k: usize, knob: Option<&str>) -> Vec<String> {
-    let mut out = Vec::new();
-    if let Some(a) = c.actions.get(k) {
-        if a.name == "pick"
-            && let Some(o) = a.args.first()
-        {
-            out.push(o.clone());
-        }
-        if is_knob_action(&a.name)
-            && let Some(n) = knob
-        {
-            out.push(n.to_string());
-        }
-    }
+    let mut out = exempt_at_keyframe(c, k, knob);
     if k > 0
         && let Some(a) = c.actions.get(k - 1)
     {
@@ -974,12 +961,7 @@ fn rail_motion(
     placed: &[PlacedBody],
 ) -> Result<Vec<Vec<f64>>, String> {
     let model = task.workspace.model();
-    let mut world = task.workspace.world().clone();
-    for b in placed {
-        world
-            .add(&b.name, b.shape.clone(), b.world_from_body)
-            .map_err(|e| format!("placed body {}: {e}", b.name))?;
-    }
+    let world = crate::trajectory::world_with(task.workspace.world(), placed)?;
     let mut state = FkState::new(model);
     state.update(model, from);
     let hand0 = state.ee_pose(model);

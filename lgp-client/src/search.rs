@@ -450,7 +450,7 @@ impl<'a> Search<'a> {
 
 /// The drawer's opening in a symbolic state: its full travel when `(drawer-open)` holds, else
 /// closed.
-pub fn opening(drawer: &robots::scene::Drawer, state: &State) -> f64 {
+fn opening(drawer: &robots::scene::Drawer, state: &State) -> f64 {
     if state.iter().any(|f| f.predicate == "drawer-open") {
         drawer.travel
     } else {
@@ -459,7 +459,7 @@ pub fn opening(drawer: &robots::scene::Drawer, state: &State) -> f64 {
 }
 
 /// Whether `(in-drawer object)` holds.
-pub fn in_drawer(state: &State, object: &str) -> bool {
+fn in_drawer(state: &State, object: &str) -> bool {
     state
         .iter()
         .any(|f| f.predicate == "in-drawer" && f.args.first().map(String::as_str) == Some(object))

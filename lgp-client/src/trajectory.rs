@@ -3,7 +3,7 @@
 //! the picture and plan.json read it.
 
 use nalgebra::Isometry3;
-use robots::Shape;
+use robots::{CollisionWorld, Shape};
 use serde::{Deserialize, Serialize};
 
 /// A dense joint-space trajectory. `points[i]` has one value per joint of `joint_names`
@@ -74,4 +74,17 @@ pub struct PhaseGeometry {
     pub placed: Vec<PlacedBody>,
     /// The carried object, if any.
     pub attached: Option<Attachment>,
+}
+
+/// `world` plus the placed bodies (for IK and collision checks that take one world).
+///
+/// # Errors
+/// The first placed body that the world refuses, named.
+pub fn world_with(world: &CollisionWorld, placed: &[PlacedBody]) -> Result<CollisionWorld, String> {
+    let mut w = world.clone();
+    for b in placed {
+        w.add(&b.name, b.shape.clone(), b.world_from_body)
+            .map_err(|e| format!("placed body {}: {e}", b.name))?;
+    }
+    Ok(w)
 }

@@ -216,14 +216,9 @@ fn polish(problem: &KeyframeProblem<'_>, configurations: &mut [Vec<f64>], option
 fn restore(problem: &KeyframeProblem<'_>, k: usize, q: &mut Vec<f64>, options: &OptimOptions) {
     let model = problem.model;
     let kf = &problem.keyframes[k];
-    let mut world = problem.world.clone();
-    if kf.geometry.placed.iter().any(|b| {
-        world
-            .add(&b.name, b.shape.clone(), b.world_from_body)
-            .is_err()
-    }) {
+    let Ok(world) = crate::trajectory::world_with(problem.world, &kf.geometry.placed) else {
         return;
-    }
+    };
     let opts = IkOptions {
         tolerance: 0.5 * kf.tolerance,
         attempts: 1,
