@@ -140,13 +140,10 @@ pub struct Plan {
     pub report: Option<VerifyReport>,
 }
 
-/// The start configuration: the robot's rest posture with the base at the origin.
+/// The start configuration (the scenario's `[start]`, by default the robot's rest posture with
+/// the base at the origin).
 pub fn start_configuration(task: &Task) -> Vec<f64> {
-    let mut q = task.workspace.model().rest().to_vec();
-    for v in q.iter_mut().take(3) {
-        *v = 0.0;
-    }
-    q
+    task.start.clone()
 }
 
 /// Plans `task`. `oracle` is used in [`Mode::Rlgp`] for heuristic costs and waypoints.
@@ -445,9 +442,12 @@ fn geometric_once(
             // previous action let go of is behind it by then.
             let skip = exempt_at_keyframe(c, k, knob_name.as_deref());
             let geometry = if is_rail(&a.name) {
-                // At the keyframe the drawer has moved and the hand holds its knob.
+                // At the keyframe the drawer has moved, with what lies in it, and the hand
+                // holds its knob.
                 let mut after = walk.clone();
-                after.opening = rail_end(drawer, &a.name);
+                if let Some(d) = drawer {
+                    after.move_drawer(d, rail_end(Some(d), &a.name));
+                }
                 after.geometry(task, drawer, &skip, false)
             } else {
                 walk.geometry(task, drawer, &skip, false)
@@ -827,6 +827,17 @@ struct Walk {
 }
 
 impl Walk {
+    /// The drawer moved to `to`, with whatever lies in it.
+    fn move_drawer(&mut self, d: &robots::scene::Drawer, to: f64) {
+        let moved = drawer::shift(d, self.opening, to);
+        for (n, pose) in &mut self.objects {
+            if self.in_drawer.contains(n) {
+                pose.translation.vector += moved;
+            }
+        }
+        self.opening = to;
+    }
+
     /// What the robot must avoid in the next phase: the objects (not the carried one, not
     /// those in `skip`) and the drawer at its opening. During a `rail` phase the drawer is in
     /// the hand (the caller attaches it) and the objects inside it ride along, so neither is
@@ -929,14 +940,7 @@ impl Walk {
             }
             "open_drawer" | "close_drawer" => {
                 if let Some(d) = drawer {
-                    let to = rail_end(Some(d), &a.name);
-                    let moved = drawer::shift(d, self.opening, to);
-                    for (n, pose) in &mut self.objects {
-                        if self.in_drawer.contains(n) {
-                            pose.translation.vector += moved;
-                        }
-                    }
-                    self.opening = to;
+                    self.move_drawer(d, rail_end(Some(d), &a.name));
                 }
             }
             _ => {}

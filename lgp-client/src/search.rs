@@ -14,7 +14,7 @@
 //! geometric levels, in order, so an infeasible candidate is followed by the next cheapest one.
 //!
 //! Geometric meaning of the actions: `pick(o, s)` targets the object's centre; `place(o, s)`
-//! targets a free slot on `s` (on a tray, slots are spread along the tray's longer side; the
+//! targets a free slot on `s` (a grid over the surface, see `slot_position`; the
 //! object's centre at its half height above the top). To keep the branching small,
 //! `place(o, s)` is only considered when the goal asks for `(on o s)`. With a drawer
 //! ([`crate::drawer`]): `take_knob` targets the knob where the drawer is, `open_drawer` and
@@ -24,7 +24,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashSet};
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Vector3};
 use robots::scene::NamedThing;
 use serde::{Deserialize, Serialize};
 
@@ -340,14 +340,15 @@ impl<'a> Search<'a> {
             action: a.to_string(),
             reason,
         };
-        let half_z_of = |object: &str| {
+        let size_of = |object: &str| {
             self.task
                 .scene
                 .objects
                 .iter()
                 .find(|o| o.name == object)
-                .map_or(0.05, |o| 0.5 * o.size.z)
+                .map_or(Vector3::repeat(0.1), |o| o.size)
         };
+        let half_z_of = |object: &str| 0.5 * size_of(object).z;
         let object = || -> Result<(String, Point3<f64>), SearchError> {
             let object = a
                 .args
@@ -378,8 +379,8 @@ impl<'a> Search<'a> {
                     .iter()
                     .filter(|f: &&Fact| f.predicate == "on" && f.args.get(1) == Some(surface))
                     .count();
-                let p = slot_position(self.task, surface, slot, half_z_of(&object))
-                    .map_err(geometry)?;
+                let p =
+                    slot_position(self.task, surface, slot, &size_of(&object)).map_err(geometry)?;
                 let mut objects = node.objects.clone();
                 for (n, q) in &mut objects {
                     if *n == object {
@@ -473,15 +474,23 @@ fn quantise(p: &Point3<f64>) -> [i64; 3] {
     ]
 }
 
-/// Where the `slot`-th object placed on `surface` goes: the centre of a tray (slots spread along
-/// its longer side, 12 cm apart, alternating sides), at `half_z` above the top.
+/// Least distance between the centres of neighbouring slots, metres: room for the hand's
+/// fingers between placed objects.
+const SLOT_PITCH: f64 = 0.12;
+
+/// Where the `slot`-th object of `size` placed on `surface` goes, at `size.z / 2` above the top.
+///
+/// The slots are a grid on the surface's footprint with a pitch of [`SLOT_PITCH`] (or the
+/// object's larger side plus 2 cm, if more), as many per side as keep every object wholly over
+/// the surface, centred on it; they are taken nearest the centre first, along the longer side
+/// before the shorter one, positive offsets before negative ones.
 fn slot_position(
     task: &Task,
     surface: &str,
     slot: usize,
-    half_z: f64,
+    size: &Vector3<f64>,
 ) -> Result<Point3<f64>, String> {
-    let (pose, size, top) = match task.scene.find(surface) {
+    let (pose, extent, top) = match task.scene.find(surface) {
         Some(NamedThing::Tray(t)) => (t.world_from_tray, t.size, t.top()),
         Some(NamedThing::Body(b)) => {
             let (_, half) = b.shape.local_aabb();
@@ -489,27 +498,47 @@ fn slot_position(
         }
         _ => return Err(format!("'{surface}' is not a tray or table of the scene")),
     };
-    let step = 0.12;
-    let k = slot as f64;
-    let offset = if slot == 0 {
-        0.0
-    } else if slot % 2 == 1 {
-        step * k.div_euclid(2.0).max(0.0) + step
-    } else {
-        -step * (k / 2.0)
+    let width = size.x.max(size.y);
+    let pitch = SLOT_PITCH.max(width + 0.02);
+    let per_side = |length: f64| -> usize {
+        if length < width {
+            0
+        } else {
+            ((length - width) / pitch + 1e-9).floor() as usize + 1
+        }
     };
-    let along = if size.x >= size.y {
-        nalgebra::Vector3::new(offset, 0.0, 0.0)
-    } else {
-        nalgebra::Vector3::new(0.0, offset, 0.0)
+    let (nx, ny) = (per_side(extent.x), per_side(extent.y));
+    let offsets = |n: usize| -> Vec<f64> {
+        (0..n)
+            .map(|i| (i as f64 - 0.5 * (n as f64 - 1.0)) * pitch)
+            .collect()
     };
-    let limit = 0.5 * size.x.max(size.y);
-    if offset.abs() > limit {
+    let x_longer = extent.x >= extent.y;
+    let mut slots: Vec<(f64, f64)> = offsets(nx)
+        .iter()
+        .flat_map(|&x| offsets(ny).into_iter().map(move |y| (x, y)))
+        .collect();
+    slots.sort_by(|a, b| {
+        let key = |&(x, y): &(f64, f64)| {
+            let (along, across) = if x_longer { (x, y) } else { (y, x) };
+            (
+                (x.hypot(y) * 1e6).round() as i64,
+                (across.abs() * 1e6).round() as i64,
+                (-along * 1e6).round() as i64,
+                (-across * 1e6).round() as i64,
+            )
+        };
+        key(a).cmp(&key(b))
+    });
+    let Some(&(x, y)) = slots.get(slot) else {
         return Err(format!(
-            "no room for a {}th object on '{surface}'",
-            slot + 1
+            "no room for a {}th object of {:.3} x {:.3} m on '{surface}' ({} slots of {pitch:.2} m)",
+            slot + 1,
+            size.x,
+            size.y,
+            slots.len()
         ));
-    }
-    let p = pose * Point3::from(along);
-    Ok(Point3::new(p.x, p.y, top + half_z + 0.01))
+    };
+    let p = pose * Point3::new(x, y, 0.0);
+    Ok(Point3::new(p.x, p.y, top + 0.5 * size.z + 0.01))
 }

@@ -15,7 +15,19 @@
 //! objects = ["block_red", "block_green"]      # each placed uniformly in `region` (seeded)
 //! region = "blocks_area"                      # a [[region]] of the scene with `on`
 //! min_gap = 0.05                              # metres between object footprints (default 0.05)
+//!
+//! [start]                                     # optional: where the robot starts
+//! base = [-1.0, 0.0, 0.0]                     # x, y, yaw (default: the origin, facing +x)
+//! joints = { torso_lift_joint = 0.2 }         # joint values replacing the rest posture's
+//!
+//! [[instance]]                                # optional: fixed instances for given seeds
+//! seed = 1                                    # this seed places the objects here instead of
+//! poses = { block_red = [0.11, -0.55, -0.52] }  # sampling them: x, y, yaw on their support
 //! ```
+//!
+//! Footprints are rectangles (the object's x-y size, turned by its yaw): a sample is rejected
+//! when its footprint comes within `min_gap` of another object's or of a tray on the same
+//! support (`min_gap = 0` rejects overlap only).
 //!
 //! Types in the problem: every scene object is `movable`, every table is `table`, every tray is
 //! `tray`. Initial facts: `(on O S)` for each object resting on S, and `(handempty)` when the
@@ -74,6 +86,24 @@ pub enum TaskError {
 struct RawTaskFile {
     task: Option<RawTask>,
     randomise: Option<RawRandomise>,
+    start: Option<RawStart>,
+    #[serde(default)]
+    instance: Vec<RawInstance>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStart {
+    base: Option<[f64; 3]>,
+    #[serde(default)]
+    joints: std::collections::BTreeMap<String, f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInstance {
+    seed: u64,
+    poses: std::collections::BTreeMap<String, [f64; 3]>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -113,6 +143,8 @@ pub struct Task {
     /// End-effector axis (in its own frame) that points straight down at picks and places, with
     /// its tolerance in radians (`[task] grasp_axis`, `grasp_tolerance_deg`, default 20).
     pub grasp: Option<(Vector3<f64>, f64)>,
+    /// The robot's start configuration (`[start]`; default: the rest posture at the origin).
+    pub start: Vec<f64>,
 }
 
 impl Task {
@@ -153,8 +185,11 @@ impl Task {
             }
             None => None,
         };
+        let start = start_configuration(&workspace, raw.start.as_ref(), &origin)?;
         let mut scene = workspace.scene().clone();
-        if let Some(r) = &raw.randomise {
+        if let Some(instance) = raw.instance.iter().find(|i| i.seed == seed) {
+            place_instance(&mut scene, instance, raw.randomise.as_ref(), &origin)?;
+        } else if let Some(r) = &raw.randomise {
             randomise(&workspace, &mut scene, r, seed, grasp, &origin)?;
         }
         let problem_text = problem_text(&scene, &domain, &task.goal);
@@ -165,6 +200,7 @@ impl Task {
         )?;
         Ok(Task {
             grasp,
+            start,
             path: path.to_path_buf(),
             name: scene.name.clone(),
             seed,
@@ -173,6 +209,146 @@ impl Task {
             domain,
             problem,
         })
+    }
+}
+
+/// The start configuration: the rest posture, with `[start]`'s base pose and joint values. It
+/// must be within the joint limits and collision-free.
+fn start_configuration(
+    ws: &Workspace,
+    raw: Option<&RawStart>,
+    origin: &str,
+) -> Result<Vec<f64>, TaskError> {
+    let model = ws.model();
+    let mut q = model.rest().to_vec();
+    for v in q.iter_mut().take(3) {
+        *v = 0.0;
+    }
+    let Some(raw) = raw else {
+        return Ok(q);
+    };
+    if let Some(base) = raw.base {
+        if base.iter().any(|v| !v.is_finite()) {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [start].base must be three finite numbers (x, y, yaw), got {base:?}"
+            )));
+        }
+        q[..3].copy_from_slice(&base);
+    }
+    for (name, &value) in &raw.joints {
+        let Some(i) = model.joint_names().iter().position(|n| n == name) else {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [start].joints names '{name}', which is not a joint of the robot \
+                 (its joints: {})",
+                model.joint_names().join(", ")
+            )));
+        };
+        if i < 3 {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [start].joints: set the base with [start].base, not '{name}'"
+            )));
+        }
+        let limit = model.limits()[i];
+        if !value.is_finite() || !limit.contains(value) {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [start].joints.{name} = {value} is outside the joint's limits \
+                 [{}, {}]",
+                limit.lower, limit.upper
+            )));
+        }
+        q[i] = value;
+    }
+    let mut state = robots::FkState::new(model);
+    state.update(model, &q);
+    if let Some(pair) = robots::collision::first_collision(model, &mut state, ws.world()) {
+        return Err(TaskError::Scenario(format!(
+            "{origin}: the robot's start configuration ([start]) collides: {} with {}",
+            pair.link, pair.other
+        )));
+    }
+    Ok(q)
+}
+
+/// Places the objects of a fixed instance: each at its `(x, y, yaw)`, resting on its support
+/// (the object's `on`, else the randomised region's support).
+fn place_instance(
+    scene: &mut Scene,
+    instance: &RawInstance,
+    randomise: Option<&RawRandomise>,
+    origin: &str,
+) -> Result<(), TaskError> {
+    let region_support = randomise
+        .and_then(|r| scene.regions.iter().find(|g| g.name == r.region))
+        .and_then(|g| g.on.clone());
+    for (name, &[x, y, yaw]) in &instance.poses {
+        if ![x, y, yaw].iter().all(|v| v.is_finite()) {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [[instance]] seed {}: the pose of '{name}' must be finite",
+                instance.seed
+            )));
+        }
+        let Some(idx) = scene.objects.iter().position(|o| &o.name == name) else {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [[instance]] seed {} names '{name}', which is not an [[object]]",
+                instance.seed
+            )));
+        };
+        let Some(support) = scene.objects[idx].on.clone().or(region_support.clone()) else {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [[instance]] seed {}: '{name}' has no support to rest on",
+                instance.seed
+            )));
+        };
+        let top = scene.support_top(&support).ok_or_else(|| {
+            TaskError::Scenario(format!(
+                "{origin}: '{name}' rests on '{support}', which is not a table or tray"
+            ))
+        })?;
+        let o = &mut scene.objects[idx];
+        o.world_from_object = Isometry3::from_parts(
+            Translation3::new(x, y, top + 0.5 * o.size.z + REST_GAP),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        o.on = Some(support);
+    }
+    Ok(())
+}
+
+/// An object's or tray's footprint: a rectangle in the x-y plane.
+#[derive(Debug, Clone, Copy)]
+struct Footprint {
+    centre: nalgebra::Vector2<f64>,
+    half: nalgebra::Vector2<f64>,
+    yaw: f64,
+}
+
+impl Footprint {
+    fn of(pose: &Isometry3<f64>, size: &Vector3<f64>) -> Footprint {
+        let (_, _, yaw) = pose.rotation.euler_angles();
+        Footprint {
+            centre: pose.translation.vector.xy(),
+            half: 0.5 * size.xy(),
+            yaw,
+        }
+    }
+
+    /// Whether the two rectangles, each grown by `gap / 2` on every side, overlap (separating
+    /// axis test on the four edge normals).
+    fn within(&self, other: &Footprint, gap: f64) -> bool {
+        let axes = |yaw: f64| {
+            let (s, c) = yaw.sin_cos();
+            [nalgebra::Vector2::new(c, s), nalgebra::Vector2::new(-s, c)]
+        };
+        let (a, b) = (axes(self.yaw), axes(other.yaw));
+        let d = other.centre - self.centre;
+        let radius = |half: &nalgebra::Vector2<f64>,
+                      own: &[nalgebra::Vector2<f64>; 2],
+                      n: &nalgebra::Vector2<f64>| {
+            half.x * own[0].dot(n).abs() + half.y * own[1].dot(n).abs() + 0.5 * gap
+        };
+        a.iter()
+            .chain(b.iter())
+            .all(|n| d.dot(n).abs() < radius(&self.half, &a, n) + radius(&other.half, &b, n))
     }
 }
 
@@ -253,14 +429,19 @@ fn randomise(
     let gap = r.min_gap.unwrap_or(0.05);
     let mut rng = SmallRng::seed_from_u64(seed);
     let mut solver = IkSolver::new(ws.model(), ws.world());
-    let mut placed: Vec<(Point3<f64>, f64)> = scene
+    // Footprints to keep clear of: the objects not sampled, and the trays on the same support.
+    let mut placed: Vec<Footprint> = scene
         .objects
         .iter()
         .filter(|o| !r.objects.contains(&o.name))
-        .map(|o| {
-            let p = Point3::from(o.world_from_object.translation.vector);
-            (p, 0.5 * o.size.x.hypot(o.size.y))
-        })
+        .map(|o| Footprint::of(&o.world_from_object, &o.size))
+        .chain(
+            scene
+                .trays
+                .iter()
+                .filter(|t| t.on.as_deref() == Some(support.as_str()))
+                .map(|t| Footprint::of(&t.world_from_tray, &t.size)),
+        )
         .collect();
     for name in &r.objects {
         let Some(idx) = scene.objects.iter().position(|o| &o.name == name) else {
@@ -269,7 +450,6 @@ fn randomise(
             )));
         };
         let size = scene.objects[idx].size;
-        let radius = 0.5 * size.x.hypot(size.y);
         let mut done = false;
         for _ in 0..PLACEMENT_TRIES {
             let x = rng.random_range(region.min.x..=region.max.x);
@@ -283,10 +463,12 @@ fn randomise(
             });
             // 2 mm above the top: resting, but not touching (contact would count as collision).
             let centre = Point3::new(x, y, top + 0.5 * size.z + REST_GAP);
-            if placed
-                .iter()
-                .any(|(p, rr)| (p.xy() - centre.xy()).norm() < rr + radius + gap)
-            {
+            let pose = Isometry3::from_parts(
+                Translation3::from(centre.coords),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+            );
+            let footprint = Footprint::of(&pose, &size);
+            if placed.iter().any(|p| p.within(&footprint, gap)) {
                 continue;
             }
             if ws.world().body_containing(&centre, 0.0).is_some() {
@@ -297,12 +479,9 @@ fn randomise(
                 continue;
             }
             let o = &mut scene.objects[idx];
-            o.world_from_object = Isometry3::from_parts(
-                Translation3::from(centre.coords),
-                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-            );
+            o.world_from_object = pose;
             o.on = Some(support.clone());
-            placed.push((centre, radius));
+            placed.push(footprint);
             done = true;
             break;
         }

@@ -212,3 +212,17 @@ fn order_of(p: &Plan) -> Vec<String> {
         .map(|a| a.args[0].clone())
         .collect()
 }
+
+#[test]
+fn pddlstream_packed_verifies_its_five_instances_with_short_drives() {
+    let plans = plan_seeds("pddlstream_packed", &[1, 2, 3, 4, 5]);
+    assert_verified("pddlstream_packed", &plans);
+    // PDDLStream drives a median 11.8 m on these instances; the issue asks for at most 1.5 m.
+    let mut lengths: Vec<f64> = plans.iter().map(|(_, p)| p.metrics.path_length_m).collect();
+    lengths.sort_by(f64::total_cmp);
+    assert!(
+        lengths[2] <= 1.5,
+        "median base path {:.2} m: {lengths:?}",
+        lengths[2]
+    );
+}

@@ -133,3 +133,182 @@ fn search_finds_the_cheapest_sequences_first() {
     assert_eq!(places.len(), 3);
     assert!((places[0] - places[1]).norm() > 0.05 && (places[1] - places[2]).norm() > 0.05);
 }
+
+/// PDDLStream's listed initial poses of `packed` (x, y, yaw of blocks A, B, C) for seeds 1-5.
+const PACKED: [[[f64; 3]; 3]; 5] = [
+    [
+        [0.1111, -0.5521, -0.5214],
+        [-0.1806, -0.4530, -1.2420],
+        [-0.1514, 0.3313, -2.2595],
+    ],
+    [
+        [-0.2409, 0.0550, -0.4022],
+        [0.0068, -0.3475, -2.2960],
+        [0.2379, 0.0000, 1.2614],
+    ],
+    [
+        [0.1065, -0.2324, 0.3192],
+        [0.2065, 0.4460, 0.0680],
+        [-0.1467, -0.4938, -2.3525],
+    ],
+    [
+        [0.0244, 0.5280, 2.9344],
+        [0.1021, -0.3169, 1.3497],
+        [-0.2569, -0.2768, 2.9925],
+    ],
+    [
+        [0.1923, -0.3281, -1.7468],
+        [0.0096, -0.2283, 1.6707],
+        [-0.2132, 0.2643, -1.9621],
+    ],
+];
+
+#[test]
+fn fixed_instances_reproduce_the_listed_poses_and_start() {
+    for (i, expected) in PACKED.iter().enumerate() {
+        let seed = i as u64 + 1;
+        let task = Task::load(&scenario("pddlstream_packed.toml"), seed).unwrap();
+        for (name, [x, y, yaw]) in ["block_a", "block_b", "block_c"].iter().zip(expected) {
+            let o = task.scene.objects.iter().find(|o| &o.name == name).unwrap();
+            let t = o.world_from_object.translation.vector;
+            let (_, _, got_yaw) = o.world_from_object.rotation.euler_angles();
+            assert!(
+                (t.x - x).abs() < 1e-9 && (t.y - y).abs() < 1e-9,
+                "{seed} {name} {t}"
+            );
+            assert!((got_yaw - yaw).abs() < 1e-9, "{seed} {name} {got_yaw}");
+            // Resting on the 0.73 m table top, 2 mm above it.
+            assert!(
+                (t.z - (0.73 + 0.05 + lgp::task::REST_GAP)).abs() < 1e-9,
+                "{t}"
+            );
+            assert_eq!(o.on.as_deref(), Some("table"));
+        }
+        // The robot starts where PDDLStream's does, torso at 0.20.
+        assert_eq!(&task.start[..3], &[-1.0, 0.0, 0.0]);
+        let torso = task
+            .workspace
+            .model()
+            .joint_names()
+            .iter()
+            .position(|n| n == "torso_lift_joint")
+            .unwrap();
+        assert!((task.start[torso] - 0.2).abs() < 1e-12);
+        assert_eq!(lgp::plan::start_configuration(&task), task.start);
+    }
+    // Other seeds sample: different from every listed instance.
+    let other = Task::load(&scenario("pddlstream_packed.toml"), 6).unwrap();
+    let a = other.scene.objects[0].world_from_object.translation.vector;
+    assert!(PACKED.iter().all(|inst| (a.x - inst[0][0]).abs() > 1e-6));
+}
+
+/// Distance from a point to an axis-aligned rectangle (0 inside).
+fn distance_to_rect(p: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> f64 {
+    let dx = (lo[0] - p[0]).max(p[0] - hi[0]).max(0.0);
+    let dy = (lo[1] - p[1]).max(p[1] - hi[1]).max(0.0);
+    dx.hypot(dy)
+}
+
+#[test]
+fn sampled_footprints_keep_their_gap_from_objects_and_trays() {
+    for seed in 6..30 {
+        let task = Task::load(&scenario("pddlstream_packed.toml"), seed).unwrap();
+        let centres: Vec<[f64; 2]> = task
+            .scene
+            .objects
+            .iter()
+            .map(|o| {
+                let t = o.world_from_object.translation.vector;
+                [t.x, t.y]
+            })
+            .collect();
+        for c in &centres {
+            // A 0.07 m block contains the disc of radius 0.035 round its centre: were its centre
+            // nearer than 0.035 + 0.05 to the plate, its footprint would be within the gap.
+            let d = distance_to_rect(*c, [-0.135, -0.135], [0.135, 0.135]);
+            assert!(
+                d >= 0.085 - 1e-9,
+                "seed {seed}: a block {d:.3} m from the plate"
+            );
+        }
+        for (i, a) in centres.iter().enumerate() {
+            for b in &centres[i + 1..] {
+                let d = (a[0] - b[0]).hypot(a[1] - b[1]);
+                assert!(
+                    d >= 0.07 + 0.05 - 1e-9,
+                    "seed {seed}: blocks {d:.3} m apart"
+                );
+            }
+        }
+    }
+    // With no gap (the authors' rejection of overlapping samples only), 0.1 m boxes never
+    // overlap: two squares of side 0.1 whose centres are nearer than 0.1 always do.
+    for seed in 1..20 {
+        let task = Task::load(&scenario("on_tray.toml"), seed).unwrap();
+        let objects = &task.scene.objects;
+        for (i, a) in objects.iter().enumerate() {
+            for b in &objects[i + 1..] {
+                let d = (a.world_from_object.translation.vector
+                    - b.world_from_object.translation.vector)
+                    .xy()
+                    .norm();
+                assert!(
+                    d >= 0.1 - 1e-9,
+                    "seed {seed}: {} and {} {d:.3} apart",
+                    a.name,
+                    b.name
+                );
+            }
+        }
+        assert!((task.start[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn bad_start_and_instances_say_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario("pddlstream_packed.toml"))
+        .unwrap()
+        .replace(
+            "\"../robots/pr2\"",
+            &format!("{:?}", scenario("../robots/pr2")),
+        )
+        .replace(
+            "domains/pick_place.pddl",
+            &scenario("domains/pick_place.pddl").display().to_string(),
+        );
+    let load = |name: &str, t: String| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, t).unwrap();
+        Task::load(&p, 1).unwrap_err().to_string()
+    };
+    let e = load(
+        "joint.toml",
+        text.replace("torso_lift_joint = 0.2", "torso_lfit_joint = 0.2"),
+    );
+    assert!(
+        e.contains("torso_lfit_joint") && e.contains("[start]"),
+        "{e}"
+    );
+    let e = load(
+        "limit.toml",
+        text.replace("torso_lift_joint = 0.2", "torso_lift_joint = 2.0"),
+    );
+    assert!(e.contains("outside the joint's limits"), "{e}");
+    let e = load(
+        "inside.toml",
+        text.replace("base = [-1.0, 0.0, 0.0]", "base = [0.0, 0.0, 0.0]"),
+    );
+    assert!(
+        e.contains("start configuration") && e.contains("collides"),
+        "{e}"
+    );
+    let e = load(
+        "instance.toml",
+        text.replace(
+            "seed = 1\nposes = { block_a",
+            "seed = 1\nposes = { block_z = [0.0, 0.0, 0.0], block_a",
+        ),
+    );
+    assert!(e.contains("block_z") && e.contains("[[instance]]"), "{e}");
+}

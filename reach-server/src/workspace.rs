@@ -12,7 +12,8 @@
 //! bounds_max = [3.5, 2.0, 1.2]
 //! ```
 //!
-//! Tables the planner reads (`[task]`, `[goal]`, `[planner]`, `[randomise]`) and a top-level
+//! Tables the planner reads (`[task]`, `[goal]`, `[planner]`, `[randomise]`, `[start]`,
+//! `[[instance]]`) and a top-level
 //! `description` are allowed and ignored here.
 
 use std::path::{Path, PathBuf};
@@ -23,7 +24,15 @@ use robots::{CollisionWorld, LoadOptions, RobotModel, Scene};
 use crate::params::GraphParams;
 
 /// Top-level keys of a scenario file that are not part of the scene.
-const PLANNER_KEYS: [&str; 5] = ["task", "goal", "planner", "randomise", "description"];
+const PLANNER_KEYS: [&str; 7] = [
+    "task",
+    "goal",
+    "planner",
+    "randomise",
+    "description",
+    "start",
+    "instance",
+];
 
 /// Version of the signature recipe; bump when what goes into it changes.
 const SIGNATURE_VERSION: &[u8] = b"rlgp-workspace-v1";
