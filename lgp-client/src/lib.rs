@@ -9,6 +9,7 @@ pub mod optim;
 pub mod oracle;
 pub mod pddl;
 pub mod plan;
+pub mod rai;
 pub mod search;
 pub mod svg;
 pub mod task;

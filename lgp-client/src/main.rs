@@ -41,6 +41,29 @@ enum Command {
     /// Draw a scenario's reachability graph top-down before and after a set of path queries
     /// (the paper's Fig. 7) as one SVG.
     Graph(GraphArgs),
+    /// Convert a rai `.g` scene into a scenario file (scene, robot, [graph], optional [task]).
+    ImportRai(ImportRaiArgs),
+}
+
+#[derive(Debug, Args)]
+struct ImportRaiArgs {
+    /// The rai scene file (`.g`).
+    file: PathBuf,
+    /// The scenario file to write (its folder is created if missing); `-` prints it on stdout.
+    #[arg(long)]
+    out: PathBuf,
+    /// Robot folder or URDF, written as `robot` and read relative to the written file.
+    #[arg(long, default_value = lgp::rai::DEFAULT_ROBOT)]
+    robot: String,
+    /// Scene name (default: the file's stem).
+    #[arg(long)]
+    name: Option<String>,
+    /// PDDL domain for [task], relative to the written file (needs at least one --goal).
+    #[arg(long, requires = "goal")]
+    domain: Option<String>,
+    /// A goal atom for [task], e.g. "(on obj0 tray)"; repeat for more (needs --domain).
+    #[arg(long, requires = "domain")]
+    goal: Vec<String>,
 }
 
 #[derive(Debug, Args)]
@@ -651,6 +674,62 @@ fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn import_rai_command(a: &ImportRaiArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    use lgp::rai::{ImportOptions, import_file};
+
+    let name = match &a.name {
+        Some(n) => n.clone(),
+        None => a
+            .file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+    };
+    let options = ImportOptions {
+        name,
+        robot: a.robot.clone(),
+        domain: a.domain.clone(),
+        goals: a.goal.clone(),
+    };
+    let imported = import_file(&a.file, &options)?;
+    let to_stdout = a.out.as_os_str() == "-";
+    let base = if to_stdout {
+        Path::new(".")
+    } else {
+        a.out
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."))
+    };
+    if !base.join(&a.robot).exists() {
+        eprintln!(
+            "warning: robot '{}' does not exist relative to {}; the scenario will not load \
+             until it does (see --robot)",
+            a.robot,
+            base.display()
+        );
+    }
+    let source = a.file.display();
+    if to_stdout {
+        print!("{}", imported.scenario);
+        eprintln!("imported {source}: {}", imported.summary);
+    } else {
+        if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
+        }
+        std::fs::write(&a.out, &imported.scenario)
+            .with_context(|| format!("cannot write {}", a.out.display()))?;
+        println!(
+            "imported {source}: {}; wrote {}",
+            imported.summary,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
 /// The processor's model name from /proc/cpuinfo, when there is one.
 fn cpu_model() -> Option<String> {
     let text = std::fs::read_to_string("/proc/cpuinfo").ok()?;
@@ -675,6 +754,7 @@ fn main() -> ExitCode {
         Command::Plan(a) => plan_command(a),
         Command::Bench(a) => bench_command(a),
         Command::Graph(a) => graph_command(a),
+        Command::ImportRai(a) => import_rai_command(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
