@@ -376,7 +376,7 @@ fn geometric_once(
             // The knob is taken with the grasp axis pointing into the drawer.
             nalgebra::Unit::new_normalize(-drawer?.axis.into_inner())
         } else {
-            -nalgebra::Vector3::z_axis()
+            task.approach
         };
         Some(AxisAlignment {
             ee_axis: nalgebra::Unit::new_normalize(axis),
@@ -906,7 +906,28 @@ impl Walk {
             }
             "place" => {
                 if let Some(att) = self.carried.take() {
-                    let placed = hand * att.ee_from_object;
+                    // Released a little over its slot, the object settles level on the
+                    // support, keeping its yaw.
+                    let released = hand * att.ee_from_object;
+                    let (_, _, yaw) = released.rotation.euler_angles();
+                    let half_z = task
+                        .scene
+                        .objects
+                        .iter()
+                        .find(|o| o.name == object)
+                        .map_or(0.0, |o| 0.5 * o.size.z);
+                    let z = a
+                        .args
+                        .get(1)
+                        .and_then(|s| task.scene.support_top(s))
+                        .map_or(released.translation.vector.z, |top| {
+                            top + half_z + crate::task::REST_GAP
+                        });
+                    let v = released.translation.vector;
+                    let placed = Isometry3::from_parts(
+                        Translation3::new(v.x, v.y, z),
+                        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+                    );
                     for (n, pose) in &mut self.objects {
                         if *n == object {
                             *pose = placed;
@@ -1058,11 +1079,10 @@ const RAIL_MAX_JUMP: f64 = 0.3;
 /// Checks the goal's drawer facts against where things ended: `(in-drawer o)` (the object's
 /// centre inside the drawer at its final opening) and `(drawer-open)` / `(not (drawer-open))`.
 fn drawer_goal_holds(
-    task: &Task,
+    goal: &crate::pddl::Goal,
     objects: &[(String, Isometry3<f64>)],
     drawer: Option<(&robots::scene::Drawer, f64)>,
 ) -> Result<(), String> {
-    let goal = &task.problem.goal;
     let mentions = goal
         .positive
         .iter()
@@ -1110,8 +1130,28 @@ fn goal_holds(
     objects: &[(String, Isometry3<f64>)],
     drawer: Option<(&robots::scene::Drawer, f64)>,
 ) -> Result<(), String> {
-    drawer_goal_holds(task, objects, drawer)?;
-    for f in &task.problem.goal.positive {
+    // Any one of the task's alternative goals will do; the first one's reason is reported.
+    let mut first = None;
+    for goal in &task.goals {
+        match one_goal_holds(task, goal, objects, drawer) {
+            Ok(()) => return Ok(()),
+            Err(e) => {
+                first.get_or_insert(e);
+            }
+        }
+    }
+    first.map_or(Ok(()), Err)
+}
+
+/// [`goal_holds`] for one goal.
+fn one_goal_holds(
+    task: &Task,
+    goal: &crate::pddl::Goal,
+    objects: &[(String, Isometry3<f64>)],
+    drawer: Option<(&robots::scene::Drawer, f64)>,
+) -> Result<(), String> {
+    drawer_goal_holds(goal, objects, drawer)?;
+    for f in &goal.positive {
         if f.predicate != "on" || f.args.len() != 2 {
             continue;
         }

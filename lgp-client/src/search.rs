@@ -16,7 +16,9 @@
 //! Geometric meaning of the actions: `pick(o, s)` targets the object's centre; `place(o, s)`
 //! targets a free slot on `s` (a grid over the surface, see `slot_position`; the
 //! object's centre at its half height above the top). To keep the branching small,
-//! `place(o, s)` is only considered when the goal asks for `(on o s)`. With a drawer
+//! `place(o, s)` is only considered when the goal (one of the alternatives) asks for `(on o s)`,
+//! or when it says nothing of where `o` goes (`o` may be in the way) and names `s` for another
+//! object. With a drawer
 //! ([`crate::drawer`]): `take_knob` targets the knob where the drawer is, `open_drawer` and
 //! `close_drawer` the knob at full travel and closed (objects in the drawer move with it), and
 //! `drop(o)` a point over the open drawer's interior (the object then rests on its bottom).
@@ -182,10 +184,9 @@ impl<'a> Search<'a> {
                 reason: e.to_string(),
             })?;
         let goal_on = task
-            .problem
-            .goal
-            .positive
+            .goals
             .iter()
+            .flat_map(|g| &g.positive)
             .filter(|f| f.predicate == "on" && f.args.len() == 2)
             .map(|f| (f.args[0].clone(), f.args[1].clone()))
             .collect();
@@ -230,7 +231,12 @@ impl<'a> Search<'a> {
     /// [`SearchError`] when the oracle fails as a whole or a target cannot be computed.
     pub fn next_candidate(&mut self) -> Result<Option<Candidate>, SearchError> {
         while let Some(Queued(node)) = self.open.pop() {
-            if pddl::satisfies(&node.state, &self.task.problem.goal) {
+            if self
+                .task
+                .goals
+                .iter()
+                .any(|g| pddl::satisfies(&node.state, g))
+            {
                 return Ok(Some(Candidate {
                     actions: node
                         .actions
@@ -258,18 +264,29 @@ impl<'a> Search<'a> {
         Ok(None)
     }
 
+    /// Whether `place(object, surface)` is worth expanding: the goal puts `object` on
+    /// `surface`, or the goal says nothing of where `object` goes (it may be in the way) and
+    /// names `surface` for some other object.
+    fn may_place(&self, object: &str, surface: &str) -> bool {
+        let mut object_named = false;
+        let mut surface_named = false;
+        for (o, s) in &self.goal_on {
+            if o == object && s == surface {
+                return true;
+            }
+            object_named |= o == object;
+            surface_named |= s == surface;
+        }
+        !object_named && surface_named
+    }
+
     fn expand(&mut self, node: &Node) -> Result<(), SearchError> {
         let mut succ: Vec<(usize, Point3<f64>, Positions)> = Vec::new();
         for (i, a) in self.actions.iter().enumerate() {
             if !pddl::applicable(a, &node.state) {
                 continue;
             }
-            if a.name == "place"
-                && a.args.len() == 2
-                && !self
-                    .goal_on
-                    .contains(&(a.args[0].clone(), a.args[1].clone()))
-            {
+            if a.name == "place" && a.args.len() == 2 && !self.may_place(&a.args[0], &a.args[1]) {
                 continue;
             }
             let (target, objects) = self.target(a, node)?;
@@ -474,6 +491,10 @@ fn quantise(p: &Point3<f64>) -> [i64; 3] {
     ]
 }
 
+/// Height of a placed object's bottom above the surface when the hand lets go, metres: enough
+/// that a tilted or tall object does not clip the surface on its way down.
+pub const PLACE_HEIGHT: f64 = 0.03;
+
 /// Least distance between the centres of neighbouring slots, metres: room for the hand's
 /// fingers between placed objects.
 const SLOT_PITCH: f64 = 0.12;
@@ -481,9 +502,11 @@ const SLOT_PITCH: f64 = 0.12;
 /// Where the `slot`-th object of `size` placed on `surface` goes, at `size.z / 2` above the top.
 ///
 /// The slots are a grid on the surface's footprint with a pitch of [`SLOT_PITCH`] (or the
-/// object's larger side plus 2 cm, if more), as many per side as keep every object wholly over
-/// the surface, centred on it; they are taken nearest the centre first, along the longer side
-/// before the shorter one, positive offsets before negative ones.
+/// object's footprint diagonal plus 2 cm, if more), as many per side as keep every object (at
+/// the yaw of the surface) wholly over the surface, centred on it; they are taken nearest the
+/// centre first, along the longer side before the shorter one, positive offsets before negative
+/// ones (with a side approach, the row across the approach through the centre first). The
+/// object is released [`PLACE_HEIGHT`] above the top and settles onto it.
 fn slot_position(
     task: &Task,
     surface: &str,
@@ -498,8 +521,9 @@ fn slot_position(
         }
         _ => return Err(format!("'{surface}' is not a tray or table of the scene")),
     };
+    // Objects keep the yaw they were grasped with: neighbours stay apart at any yaw.
     let width = size.x.max(size.y);
-    let pitch = SLOT_PITCH.max(width + 0.02);
+    let pitch = SLOT_PITCH.max(size.x.hypot(size.y) + 0.02);
     let per_side = |length: f64| -> usize {
         if length < width {
             0
@@ -518,10 +542,17 @@ fn slot_position(
         .iter()
         .flat_map(|&x| offsets(ny).into_iter().map(move |y| (x, y)))
         .collect();
+    // With a side approach the hand comes in along a horizontal direction: slots on the row
+    // through the centre across that direction come first, so the hand never reaches past an
+    // object it placed before.
+    let approach = pose.rotation.inverse() * task.approach.into_inner();
+    let side = (approach.x.hypot(approach.y) > 0.5).then(|| approach.xy().normalize());
     slots.sort_by(|a, b| {
         let key = |&(x, y): &(f64, f64)| {
             let (along, across) = if x_longer { (x, y) } else { (y, x) };
+            let row = side.map_or(0, |d| ((d.x * x + d.y * y).abs() * 1e6).round() as i64);
             (
+                row,
                 (x.hypot(y) * 1e6).round() as i64,
                 (across.abs() * 1e6).round() as i64,
                 (-along * 1e6).round() as i64,
@@ -540,5 +571,5 @@ fn slot_position(
         ));
     };
     let p = pose * Point3::new(x, y, 0.0);
-    Ok(Point3::new(p.x, p.y, top + 0.5 * size.z + 0.01))
+    Ok(Point3::new(p.x, p.y, top + 0.5 * size.z + PLACE_HEIGHT))
 }

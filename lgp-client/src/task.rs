@@ -10,6 +10,9 @@
 //! goal = ["(on block_red tray_red)", "(on block_green tray_green)"]
 //! grasp_axis = [1.0, 0.0, 0.0]                # optional: end-effector axis pointing down at
 //! grasp_tolerance_deg = 20                    # picks and places (top-down grasps)
+//! approach = [0.0, 0.0, -1.0]                 # optional: where that axis points instead
+//!                                             # (e.g. [1, 0, 0]: side grasps from -x)
+//! # goal_any = [["(on a tray)"], ["(on b tray)"]]  # instead of `goal`: any one alternative
 //!
 //! [randomise]                                 # optional
 //! objects = ["block_red", "block_green"]      # each placed uniformly in `region` (seeded)
@@ -110,9 +113,12 @@ struct RawInstance {
 #[serde(deny_unknown_fields)]
 struct RawTask {
     domain: String,
+    #[serde(default)]
     goal: Vec<String>,
+    goal_any: Option<Vec<Vec<String>>>,
     grasp_axis: Option<[f64; 3]>,
     grasp_tolerance_deg: Option<f64>,
+    approach: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -143,6 +149,12 @@ pub struct Task {
     /// End-effector axis (in its own frame) that points straight down at picks and places, with
     /// its tolerance in radians (`[task] grasp_axis`, `grasp_tolerance_deg`, default 20).
     pub grasp: Option<(Vector3<f64>, f64)>,
+    /// World direction the grasp axis points in at picks and places (`[task] approach`,
+    /// default straight down: top grasps; e.g. `[1, 0, 0]` for side grasps from -x).
+    pub approach: nalgebra::Unit<Vector3<f64>>,
+    /// The goal's alternatives: any one reached is success (`[task] goal` gives one,
+    /// `goal_any` several). `problem.goal` is the first.
+    pub goals: Vec<pddl::Goal>,
     /// The robot's start configuration (`[start]`; default: the rest posture at the origin).
     pub start: Vec<f64>,
 }
@@ -170,6 +182,18 @@ impl Task {
             )));
         };
         let domain = pddl::load_domain(base.join(&task.domain))?;
+        let approach = match task.approach {
+            None => -Vector3::z_axis(),
+            Some(a) => {
+                let v = Vector3::from(a);
+                if !(v.norm() > 1e-9 && v.iter().all(|x| x.is_finite())) {
+                    return Err(TaskError::Scenario(format!(
+                        "{origin}: [task].approach must be a non-zero vector, got {a:?}"
+                    )));
+                }
+                nalgebra::Unit::new_normalize(v)
+            }
+        };
         let grasp = match task.grasp_axis {
             Some(a) => {
                 let v = Vector3::from(a);
@@ -187,19 +211,50 @@ impl Task {
         };
         let start = start_configuration(&workspace, raw.start.as_ref(), &origin)?;
         let mut scene = workspace.scene().clone();
+        // Objects rest REST_GAP above their support (the file gives the touching height).
+        for o in &mut scene.objects {
+            if o.on.is_some() {
+                o.world_from_object.translation.vector.z += REST_GAP;
+            }
+        }
         if let Some(instance) = raw.instance.iter().find(|i| i.seed == seed) {
             place_instance(&mut scene, instance, raw.randomise.as_ref(), &origin)?;
         } else if let Some(r) = &raw.randomise {
-            randomise(&workspace, &mut scene, r, seed, grasp, &origin)?;
+            randomise(&workspace, &mut scene, r, seed, grasp, approach, &origin)?;
         }
-        let problem_text = problem_text(&scene, &domain, &task.goal);
-        let problem = pddl::parse_problem(
-            &problem_text,
-            &format!("{origin} (generated problem)"),
-            &domain,
-        )?;
+        let alternatives = match (&task.goal_any, task.goal.is_empty()) {
+            (None, false) => vec![task.goal.clone()],
+            (Some(any), true) if !any.is_empty() && any.iter().all(|g| !g.is_empty()) => {
+                any.clone()
+            }
+            (Some(_), false) => {
+                return Err(TaskError::Scenario(format!(
+                    "{origin}: [task] has both `goal` and `goal_any`: give one (goal_any lists \
+                     alternatives, each a list of facts)"
+                )));
+            }
+            _ => {
+                return Err(TaskError::Scenario(format!(
+                    "{origin}: [task] needs a goal: `goal = [\"(on a tray)\"]`, or alternatives \
+                     `goal_any = [[\"(on a tray)\"], [\"(on b tray)\"]]`, none of them empty"
+                )));
+            }
+        };
+        let mut problems = Vec::with_capacity(alternatives.len());
+        for goal in &alternatives {
+            let text = problem_text(&scene, &domain, goal);
+            problems.push(pddl::parse_problem(
+                &text,
+                &format!("{origin} (generated problem)"),
+                &domain,
+            )?);
+        }
+        let goals: Vec<pddl::Goal> = problems.iter().map(|p| p.goal.clone()).collect();
+        let problem = problems.swap_remove(0);
         Ok(Task {
             grasp,
+            approach,
+            goals,
             start,
             path: path.to_path_buf(),
             name: scene.name.clone(),
@@ -397,13 +452,14 @@ fn randomise(
     r: &RawRandomise,
     seed: u64,
     grasp: Option<(Vector3<f64>, f64)>,
+    approach: nalgebra::Unit<Vector3<f64>>,
     origin: &str,
 ) -> Result<(), TaskError> {
     // The grasp the planner will use (top-down within the tolerance, when the task asks for it).
     let ik_options = IkOptions {
         alignment: grasp.map(|(axis, tolerance)| robots::ik::AxisAlignment {
             ee_axis: nalgebra::Unit::new_normalize(axis),
-            world_axis: -Vector3::z_axis(),
+            world_axis: approach,
             tolerance,
         }),
         ..IkOptions::default()

@@ -226,3 +226,76 @@ fn pddlstream_packed_verifies_its_five_instances_with_short_drives() {
         lengths[2]
     );
 }
+
+#[test]
+fn pddlstream_blocked_moves_the_blocker_and_takes_the_near_block() {
+    let plans = plan_seeds("pddlstream_blocked", &[1, 2, 3]);
+    for (task, p) in &plans {
+        assert!(p.success, "seed {}: {:?}", task.seed, p.failure);
+        assert!(p.report.as_ref().unwrap().ok);
+        // The short branch: the red blocker out of the way onto the plate, then green1.
+        let order: Vec<String> = p
+            .actions
+            .iter()
+            .map(|a| format!("({} {})", a.name, a.args.join(" ")))
+            .collect();
+        assert_eq!(
+            order,
+            [
+                "(pick red table1)",
+                "(place red plate)",
+                "(pick green1 table1)",
+                "(place green1 plate)"
+            ],
+            "seed {}",
+            task.seed
+        );
+        // PDDLStream drives 15.7 m to fetch green2; the issue asks for at most 2 m.
+        assert!(
+            p.metrics.path_length_m <= 2.0,
+            "{}",
+            p.metrics.path_length_m
+        );
+    }
+}
+
+/// Where the base crosses the line `y = y0` (linearly between consecutive points): its x there.
+fn base_crossings(p: &Plan, y0: f64) -> Vec<f64> {
+    let points = &p.trajectory.as_ref().unwrap().points;
+    points
+        .windows(2)
+        .filter(|w| (w[0][1] - y0) * (w[1][1] - y0) < 0.0)
+        .map(|w| {
+            let t = (y0 - w[0][1]) / (w[1][1] - w[0][1]);
+            w[0][0] + t * (w[1][0] - w[0][0])
+        })
+        .collect()
+}
+
+#[test]
+fn the_authors_worlds_verify_and_go_round_their_walls() {
+    assert_verified("on_tray", &plan_seeds("on_tray", &[1, 2]));
+    assert_verified("drawer_two", &plan_seeds("drawer_two", &[1, 2]));
+    // tables_with_walls: the wall runs along y = 0 from x = 1.1 to the tables' far end at
+    // x = 2.7 (open beyond, no perimeter walls), so every crossing of y = 0 is round one of
+    // its ends.
+    let plans = plan_seeds("tables_with_walls", &[1, 2]);
+    assert_verified("tables_with_walls", &plans);
+    for (task, p) in &plans {
+        let xs = base_crossings(p, 0.0);
+        assert!(!xs.is_empty(), "seed {}: never changes sides", task.seed);
+        assert!(
+            xs.iter().all(|&x| !(1.1..=2.7).contains(&x)),
+            "seed {}: {xs:?}",
+            task.seed
+        );
+    }
+    // room: the divider runs along y = -1 from x = 1.05 to 2.55, 0.125 m from the east wall.
+    let plans = plan_seeds("room", &[1, 2]);
+    assert_verified("room", &plans);
+    for (task, p) in &plans {
+        let xs = base_crossings(p, -1.0);
+        assert!(!xs.is_empty(), "seed {}: never changes sides", task.seed);
+        assert!(xs.iter().all(|&x| x < 1.05), "seed {}: {xs:?}", task.seed);
+    }
+}

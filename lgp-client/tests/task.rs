@@ -312,3 +312,67 @@ fn bad_start_and_instances_say_what_is_wrong() {
     );
     assert!(e.contains("block_z") && e.contains("[[instance]]"), "{e}");
 }
+
+#[test]
+fn alternative_goals_and_approach_are_read_and_checked() {
+    let task = Task::load(&scenario("pddlstream_blocked.toml"), 1).unwrap();
+    assert_eq!(task.goals.len(), 2);
+    assert_eq!(task.goals[1].positive[0].to_string(), "(on green2 plate)");
+    assert_eq!(task.problem.goal, task.goals[0]);
+    assert!((task.approach.x - 1.0).abs() < 1e-12);
+    // PDDLStream's green2 for seed 1; resting objects sit REST_GAP above their support.
+    let green2 = task
+        .scene
+        .objects
+        .iter()
+        .find(|o| o.name == "green2")
+        .unwrap();
+    let t = green2.world_from_object.translation.vector;
+    assert!(
+        (t.x + 4.3889).abs() < 1e-9 && (t.y + 0.5521).abs() < 1e-9,
+        "{t}"
+    );
+    let red = task.scene.objects.iter().find(|o| o.name == "red").unwrap();
+    let z = red.world_from_object.translation.vector.z;
+    assert!(
+        (z - (0.73 + 0.07 + lgp::task::REST_GAP)).abs() < 1e-9,
+        "{z}"
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario("pddlstream_blocked.toml"))
+        .unwrap()
+        .replace(
+            "\"../robots/pr2\"",
+            &format!("{:?}", scenario("../robots/pr2")),
+        )
+        .replace(
+            "domains/pick_place.pddl",
+            &scenario("domains/pick_place.pddl").display().to_string(),
+        );
+    let load = |name: &str, t: String| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, t).unwrap();
+        Task::load(&p, 1).unwrap_err().to_string()
+    };
+    let e = load(
+        "both.toml",
+        text.replace("goal_any =", "goal = [\"(on red plate)\"]\ngoal_any ="),
+    );
+    assert!(e.contains("both `goal` and `goal_any`"), "{e}");
+    let e = load(
+        "empty.toml",
+        text.replace("[[\"(on green1 plate)\"], [\"(on green2 plate)\"]]", "[[]]"),
+    );
+    assert!(e.contains("needs a goal"), "{e}");
+    let e = load(
+        "approach.toml",
+        text.replace("approach = [1.0, 0.0, 0.0]", "approach = [0.0, 0.0, 0.0]"),
+    );
+    assert!(e.contains("approach"), "{e}");
+    let e = load(
+        "unknown.toml",
+        text.replace("(on green2 plate)", "(on green3 plate)"),
+    );
+    assert!(e.contains("green3"), "{e}");
+}
