@@ -97,9 +97,7 @@ fn table_clearing_verifies_for_five_seeds() {
 
 #[test]
 fn sorting_hsr_verifies_for_five_seeds() {
-    // Some seeds are left out (2 and 6 among the first ten): the HSR's keyframe optimisation
-    // ends with its torso in the middle table there (`lgp bench` reports the rate).
-    assert_verified("sorting_hsr", &plan_seeds("sorting_hsr", &[1, 3, 4, 5, 7]));
+    assert_verified("sorting_hsr", &plan_seeds("sorting_hsr", &[1, 2, 3, 4, 5]));
 }
 
 #[test]

@@ -267,6 +267,16 @@ impl<'a> IkSolver<'a> {
                     || self.too_close(options.min_clearance)
                 {
                     let repaired = self.repair(&mut q, target, options);
+                    // The repair moves the hand clear without holding its axis: a repaired
+                    // solution that lost the alignment is no solution.
+                    if repaired
+                        && let Some(a) = options.alignment
+                        && let angle = self.axis_angle(&q, &a)
+                        && angle > a.tolerance
+                    {
+                        best_angle = Some(best_angle.map_or(angle, |b: f64| b.min(angle)));
+                        continue;
+                    }
                     if !repaired {
                         self.state.update(self.model, &q);
                         if best_collision.is_none() {
@@ -318,6 +328,13 @@ impl<'a> IkSolver<'a> {
             distance,
             at_limits,
         })
+    }
+
+    /// Angle between the end-effector axis and its desired world direction at `q`.
+    fn axis_angle(&mut self, q: &[f64], a: &AxisAlignment) -> f64 {
+        self.state.update(self.model, q);
+        let u = self.state.ee_pose(self.model).rotation * a.ee_axis.into_inner();
+        u.dot(&a.world_axis).clamp(-1.0, 1.0).acos()
     }
 
     fn finish(

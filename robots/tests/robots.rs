@@ -255,3 +255,56 @@ fn meshes_resolve_relative_and_through_package_paths() {
         assert_eq!(in_collision(&m, &mut s, &w), hit, "wall at {x}");
     }
 }
+
+/// Every IK solution holds the requested axis alignment, also one that had to be repaired out of
+/// a collision: the HSR reaching top-down over a 0.8 m deep table, with a 1 cm clearance to keep
+/// (its torso meets the table edge first).
+#[test]
+fn repaired_ik_solutions_keep_the_axis_alignment() {
+    let m = load("robots/hsr");
+    let mut w = CollisionWorld::new();
+    w.add(
+        "table",
+        robots::Shape::Box {
+            half_extents: nalgebra::Vector3::new(0.4, 0.8, 0.05),
+        },
+        nalgebra::Isometry3::translation(2.0, 0.0, 0.6),
+    )
+    .unwrap();
+    let alignment = robots::ik::AxisAlignment {
+        ee_axis: nalgebra::Vector3::z_axis(),
+        world_axis: -nalgebra::Vector3::z_axis(),
+        tolerance: 20f64.to_radians(),
+    };
+    let opts = IkOptions {
+        alignment: Some(alignment),
+        min_clearance: 0.01,
+        ..IkOptions::default()
+    };
+    let mut ik = IkSolver::new(&m, &w);
+    let mut st = FkState::new(&m);
+    let mut rng = SmallRng::seed_from_u64(3);
+    let mut solved = 0;
+    for i in 0..60u64 {
+        // Anywhere over the table, block height, up to 0.5 m in from an edge.
+        let t = Point3::new(
+            rng.random_range(1.65..2.35),
+            rng.random_range(-0.75..0.75),
+            0.702,
+        );
+        let Ok(s) = ik.solve(&t, &opts, i) else {
+            continue;
+        };
+        solved += 1;
+        st.update(&m, &s.q);
+        let z = st.ee_pose(&m).rotation * nalgebra::Vector3::z();
+        let angle = z.dot(&-nalgebra::Vector3::z()).clamp(-1.0, 1.0).acos();
+        assert!(
+            angle <= alignment.tolerance + 1e-9,
+            "target {t}: the hand's axis is {:.1} degrees off",
+            angle.to_degrees()
+        );
+        assert!(!in_collision(&m, &mut st, &w), "target {t}");
+    }
+    assert!(solved >= 10, "{solved} of 60 solved");
+}

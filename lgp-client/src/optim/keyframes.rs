@@ -82,9 +82,13 @@ pub fn optimise_keyframes(
                 let mut restored = guess.clone();
                 restore(problem, k, &mut restored, options);
                 let fallback = [guess, restored].into_iter().find_map(|g| {
-                    final_check(&mut collider, kf, scene, &g, options)
-                        .ok()
-                        .map(|v| (v, g))
+                    match final_check(&mut collider, kf, scene, &g, options) {
+                        Ok(v) => Some((v, g)),
+                        Err(why) => {
+                            tracing::debug!(keyframe = k, %why, "fallback rejected");
+                            None
+                        }
+                    }
                 });
                 let Some((v, q)) = fallback else {
                     return Err(OptimFailure::Keyframe {
