@@ -398,10 +398,12 @@ impl<'a> Search<'a> {
                     .count();
                 let p =
                     slot_position(self.task, surface, slot, &size_of(&object)).map_err(geometry)?;
+                // Released over the slot, the object then rests on the surface.
+                let rest = Point3::new(p.x, p.y, p.z - PLACE_HEIGHT + crate::task::REST_GAP);
                 let mut objects = node.objects.clone();
                 for (n, q) in &mut objects {
                     if *n == object {
-                        *q = p;
+                        *q = rest;
                     }
                 }
                 Ok((p, objects))
@@ -499,7 +501,8 @@ pub const PLACE_HEIGHT: f64 = 0.03;
 /// fingers between placed objects.
 const SLOT_PITCH: f64 = 0.12;
 
-/// Where the `slot`-th object of `size` placed on `surface` goes, at `size.z / 2` above the top.
+/// Where the hand lets go of the `slot`-th object of `size` placed on `surface`: its centre
+/// `size.z / 2 + PLACE_HEIGHT` above the top.
 ///
 /// The slots are a grid on the surface's footprint with a pitch of [`SLOT_PITCH`] (or the
 /// object's footprint diagonal plus 2 cm, if more), as many per side as keep every object (at
