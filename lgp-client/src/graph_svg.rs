@@ -102,7 +102,8 @@ pub struct QueryTally {
 /// End-effector targets for `n` path queries in `scene`: from each object's centre to a
 /// support's, in turn, each end moved by up to 3 cm in x and y (seeded by `seed`, so that the
 /// queries differ and the library does not answer them all). The supports are the trays'
-/// centres raised by [`TARGET_ABOVE`], or, without trays, the tables' top centres raised by it.
+/// centres raised by [`TARGET_ABOVE`], or, without trays, the tables' top centres (cabinet
+/// steps included) raised by it.
 /// Empty when the scene has no object or no support.
 pub fn query_targets(scene: &Scene, n: usize, seed: u64) -> Vec<(Point3<f64>, Point3<f64>)> {
     use rand::rngs::SmallRng;
@@ -125,6 +126,7 @@ pub fn query_targets(scene: &Scene, n: usize, seed: u64) -> Vec<(Point3<f64>, Po
         supports = scene
             .bodies
             .iter()
+            .chain(scene.cabinets.iter().flat_map(|c| &c.parts))
             .filter(|b| b.kind == BodyKind::Table)
             .map(|b| {
                 let c = b.world_from_body.translation.vector;

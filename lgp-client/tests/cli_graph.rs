@@ -76,3 +76,28 @@ fn bad_input_is_one_error_line() {
         assert!(!out.exists(), "{args:?}");
     }
 }
+
+#[test]
+fn a_cabinet_scene_queries_its_steps() {
+    // table_clearing has no tray and no free-standing table: the queries go to the cabinet's
+    // steps.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("graph.svg");
+    let o = lgp(&[
+        "graph",
+        "scenarios/table_clearing.toml",
+        "--queries",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("after 3 queries"), "{stdout}");
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.contains(">after 3 queries<"));
+}
