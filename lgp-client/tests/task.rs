@@ -12,6 +12,28 @@ fn scenario(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// A shipped scenario's text with its robot and domain paths made absolute, so that variants
+/// written elsewhere still load.
+fn relocatable(name: &str) -> String {
+    std::fs::read_to_string(scenario(name))
+        .unwrap()
+        .replace(
+            "\"../robots/pr2\"",
+            &format!("{:?}", scenario("../robots/pr2")),
+        )
+        .replace(
+            "domains/pick_place.pddl",
+            &scenario("domains/pick_place.pddl").display().to_string(),
+        )
+}
+
+/// Writes `text` as `dir/name` and returns the error loading it gives (seed 1).
+fn load_error(dir: &Path, name: &str, text: String) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    Task::load(&p, 1).unwrap_err().to_string()
+}
+
 #[test]
 fn a_seed_gives_one_instance_always_the_same() {
     let a = Task::load(&scenario("pick_place.toml"), 3).unwrap();
@@ -67,38 +89,24 @@ fn a_seed_gives_one_instance_always_the_same() {
 #[test]
 fn bad_tasks_say_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(scenario("pick_place.toml"))
-        .unwrap()
-        .replace(
-            "\"../robots/pr2\"",
-            &format!("{:?}", scenario("../robots/pr2")),
-        )
-        .replace(
-            "domains/pick_place.pddl",
-            &scenario("domains/pick_place.pddl").display().to_string(),
-        );
-    let write = |name: &str, t: String| {
-        let p = dir.path().join(name);
-        std::fs::write(&p, t).unwrap();
-        p
-    };
-    let p = write(
+    let text = relocatable("pick_place.toml");
+    let e = load_error(
+        dir.path(),
         "goal.toml",
         text.replace("(on block_a tray)", "(on block_z tray)"),
     );
-    let e = Task::load(&p, 1).unwrap_err().to_string();
     assert!(e.contains("block_z"), "{e}");
-    let p = write(
+    let e = load_error(
+        dir.path(),
         "region.toml",
         text.replace("region = \"blocks_area\"", "region = \"nowhere\""),
     );
-    let e = Task::load(&p, 1).unwrap_err().to_string();
     assert!(e.contains("nowhere"), "{e}");
-    let p = write(
+    let e = load_error(
+        dir.path(),
         "tight.toml",
         text.replace("min_gap = 0.05", "min_gap = 0.5"),
     );
-    let e = Task::load(&p, 1).unwrap_err().to_string();
     assert!(e.contains("could not place"), "{e}");
 }
 
@@ -267,21 +275,8 @@ fn sampled_footprints_keep_their_gap_from_objects_and_trays() {
 #[test]
 fn bad_start_and_instances_say_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(scenario("pddlstream_packed.toml"))
-        .unwrap()
-        .replace(
-            "\"../robots/pr2\"",
-            &format!("{:?}", scenario("../robots/pr2")),
-        )
-        .replace(
-            "domains/pick_place.pddl",
-            &scenario("domains/pick_place.pddl").display().to_string(),
-        );
-    let load = |name: &str, t: String| {
-        let p = dir.path().join(name);
-        std::fs::write(&p, t).unwrap();
-        Task::load(&p, 1).unwrap_err().to_string()
-    };
+    let text = relocatable("pddlstream_packed.toml");
+    let load = |name: &str, t: String| load_error(dir.path(), name, t);
     let e = load(
         "joint.toml",
         text.replace("torso_lift_joint = 0.2", "torso_lfit_joint = 0.2"),
@@ -340,21 +335,8 @@ fn alternative_goals_and_approach_are_read_and_checked() {
     );
 
     let dir = tempfile::tempdir().unwrap();
-    let text = std::fs::read_to_string(scenario("pddlstream_blocked.toml"))
-        .unwrap()
-        .replace(
-            "\"../robots/pr2\"",
-            &format!("{:?}", scenario("../robots/pr2")),
-        )
-        .replace(
-            "domains/pick_place.pddl",
-            &scenario("domains/pick_place.pddl").display().to_string(),
-        );
-    let load = |name: &str, t: String| {
-        let p = dir.path().join(name);
-        std::fs::write(&p, t).unwrap();
-        Task::load(&p, 1).unwrap_err().to_string()
-    };
+    let text = relocatable("pddlstream_blocked.toml");
+    let load = |name: &str, t: String| load_error(dir.path(), name, t);
     let e = load(
         "both.toml",
         text.replace("goal_any =", "goal = [\"(on red plate)\"]\ngoal_any ="),
