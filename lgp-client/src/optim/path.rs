@@ -566,6 +566,7 @@ fn check_phase(
             *d = b - a;
         }
         let m = pieces(model, &diff, options.check_linear, options.check_angular);
+        let m = bound_hand_motion(collider, seg, m, options.check_linear);
         failing.clear();
         for i in 1..m {
             let f = i as f64 / m as f64;
@@ -603,6 +604,32 @@ fn check_phase(
         }
     }
     PhaseCheck { worst, colliding }
+}
+
+/// Raises `m`, the number of pieces segment `seg` is checked in, so that the end effector moves
+/// at most about `linear` between checked states, as the verifier bounds it: a joint step of
+/// one degree at the shoulder moves the fingertips by more than a centimetre, enough to pass
+/// over the corner of a neighbouring block.
+fn bound_hand_motion(
+    collider: &mut Collider<'_>,
+    seg: &[Vec<f64>],
+    m: usize,
+    linear: f64,
+) -> usize {
+    let model = collider.model();
+    let mut prev = collider.state_at(&seg[0]).ee_position(model);
+    let mut longest: f64 = 0.0;
+    for i in 1..=m {
+        let q = lerp(&seg[0], &seg[1], i as f64 / m as f64);
+        let p = collider.state_at(&q).ee_position(model);
+        longest = longest.max((p - prev).norm());
+        prev = p;
+    }
+    if longest <= linear {
+        m
+    } else {
+        m * (longest / linear).ceil() as usize
+    }
 }
 
 /// One phase's NLP: variables are the interior points `x_1 .. x_{T-1}`.
