@@ -88,7 +88,8 @@ pub struct Metrics {
     pub path_optimisations: usize,
     /// Symbolic nodes expanded.
     pub expanded: usize,
-    /// Candidate retries with a fresh stance for a failing keyframe.
+    /// Candidate retries with a fresh stance for a failing keyframe, and fresh stances tried
+    /// against a graph detour.
     pub restarts: usize,
     /// Waypoint paths asked of the graph (level 3: phases the optimiser could not make
     /// collision-free from a straight line).
@@ -317,7 +318,7 @@ fn geometric(
     let mut attempt = 0;
     loop {
         let failure = match geometric_once(task, c, q0, oracle, options, stats, restart) {
-            Ok(done) => return Ok(done),
+            Ok(done) => return Ok(shorter_stance(task, c, q0, options, stats, done, attempt)),
             Err(f) => f,
         };
         let level = failure.0.level.as_str();
@@ -336,11 +337,95 @@ fn geometric(
             level,
             failure.0.reason
         );
-        restart = Some((at, attempt as u64));
+        restart = Some(Restart {
+            keyframe: at,
+            attempt: attempt as u64,
+            headings: 1,
+        });
     }
 }
 
-/// One attempt of [`geometric`]; `restart = Some((k, n))` seeds keyframe `k`'s IK guess from a
+/// A verified solution whose phase `p` needed the graph's detour (its straight line ran into
+/// an obstacle) may have a shorter alternative: standing elsewhere at keyframe `p`, e.g. on the
+/// near side of the table instead of driving round it to where the first guess stood. Tries
+/// fresh stances for keyframe `p` with straight lines only, up to the restarts left after
+/// `attempts`, and keeps the cheaper of the first verified one and `done`. (Sorting, 100
+/// seeds: without this rlgp's base paths were 12 % longer than the straight-line baseline's on
+/// the seeds both solved; with it, 0.4 %. The fresh stance was the cheaper in 31 of the 33
+/// comparisons that verified one.)
+fn shorter_stance(
+    task: &Task,
+    c: &Candidate,
+    q0: &[f64],
+    options: &PlanOptions,
+    stats: &mut GeometricStats,
+    done: Solved,
+    attempts: usize,
+) -> (Trajectory, VerifyReport) {
+    let Some(&p) = done.detours.first() else {
+        return (done.trajectory, done.report);
+    };
+    let model = task.workspace.model();
+    for n in attempts + 1..=options.keyframe_restarts {
+        stats.restarts += 1;
+        let fresh = Restart {
+            keyframe: p,
+            attempt: n as u64,
+            headings: STANCE_HEADINGS,
+        };
+        let alt = match geometric_once(task, c, q0, None, options, stats, Some(fresh)) {
+            Ok(alt) => alt,
+            Err(f) => {
+                tracing::info!(
+                    phase = p,
+                    "a fresh stance failed: {} ({})",
+                    f.0.reason,
+                    f.0.level
+                );
+                continue;
+            }
+        };
+        let cost = optim::path_cost(model, &done.trajectory, &options.optim);
+        let alt_cost = optim::path_cost(model, &alt.trajectory, &options.optim);
+        tracing::info!(
+            phase = p,
+            won = alt_cost < cost,
+            detour = cost,
+            fresh_stance = alt_cost,
+            "compared the graph's detour with a fresh stance"
+        );
+        if alt_cost < cost {
+            return (alt.trajectory, alt.report);
+        }
+        break;
+    }
+    (done.trajectory, done.report)
+}
+
+/// A verified attempt of [`geometric_once`].
+struct Solved {
+    trajectory: Trajectory,
+    report: VerifyReport,
+    /// Phases solved from the graph's waypoints because their straight lines failed.
+    detours: Vec<usize>,
+}
+
+/// A fresh stance for one keyframe ([`geometric_once`]).
+#[derive(Debug, Clone, Copy)]
+struct Restart {
+    /// The keyframe whose IK guess starts from a random heading instead of the previous guess.
+    keyframe: usize,
+    /// Attempt number (seeds the heading).
+    attempt: u64,
+    /// Headings to try, in turn, until IK finds a stance (1 for a plain restart).
+    headings: u64,
+}
+
+/// Headings [`shorter_stance`] tries for IK at the keyframe it moves: at a block deep on a
+/// table, IK from a random heading often ends with the base in the table.
+const STANCE_HEADINGS: u64 = 8;
+
+/// One attempt of [`geometric`]; a [`Restart`] of keyframe `k` seeds its IK guess from a
 /// random stance (attempt `n`) instead of from the previous keyframe.
 fn geometric_once(
     task: &Task,
@@ -349,8 +434,8 @@ fn geometric_once(
     oracle: Option<&dyn ReachOracle>,
     options: &PlanOptions,
     stats: &mut GeometricStats,
-    restart: Option<(usize, u64)>,
-) -> Result<(Trajectory, VerifyReport), GeometricFailure> {
+    restart: Option<Restart>,
+) -> Result<Solved, GeometricFailure> {
     let t_keyframes = Instant::now();
     let model = task.workspace.model();
     let world = task.workspace.world();
@@ -396,21 +481,42 @@ fn geometric_once(
     let mut prev = q0.to_vec();
     let mut solver = IkSolver::new(model, world);
     for (k, t) in c.targets.iter().enumerate() {
-        let fresh = restart.is_some_and(|(f, _)| f == k);
+        let fresh = restart.filter(|r| r.keyframe == k);
         let opts = IkOptions {
-            seed_configuration: (!fresh).then(|| prev.clone()),
+            seed_configuration: fresh.is_none().then(|| prev.clone()),
             alignment: alignment(&c.actions[k]),
             // The keyframe optimiser keeps this margin: start it from guesses that do.
             min_clearance: options.optim.margin,
             ..IkOptions::default()
         };
-        let ik_seed = (k as u64) ^ restart.map_or(0, |(_, n)| n.wrapping_mul(0x9e37_79b9));
-        match solver.solve(t, &opts, ik_seed) {
-            Ok(s) => {
-                prev = s.q.clone();
-                guesses.push(s.q);
+        let tries = fresh.map_or(1, |r| r.headings.max(1));
+        let mut found = None;
+        let mut last_error = None;
+        for i in 0..tries {
+            // The first heading is a plain restart's; the others are new.
+            let n = restart.map_or(0, |r| {
+                if i == 0 {
+                    r.attempt
+                } else {
+                    (r.attempt << 8) | i
+                }
+            });
+            let ik_seed = (k as u64) ^ n.wrapping_mul(0x9e37_79b9);
+            match solver.solve(t, &opts, ik_seed) {
+                Ok(s) => {
+                    found = Some(s.q);
+                    break;
+                }
+                Err(e) => last_error = Some(e),
             }
-            Err(e) => {
+        }
+        match (found, last_error) {
+            (Some(q), _) => {
+                prev = q.clone();
+                guesses.push(q);
+            }
+            (None, e) => {
+                let e = e.map_or_else(|| "no IK attempt".to_string(), |e| e.to_string());
                 return Err(fail(
                     "keyframes",
                     Some(k),
@@ -557,8 +663,8 @@ fn geometric_once(
     // shortcut).
     let all: Vec<usize> = (0..problem.phases.len()).collect();
     let mut solved = optim::optimise_phases(&problem, &options.optim, &all);
+    let mut detours = Vec::new();
     if let (Ok(results), Some(_)) = (&mut solved, oracle) {
-        let mut retry = Vec::new();
         for (p, r) in results.iter().enumerate() {
             if r.is_ok() || problem.phases[p].fixed {
                 continue;
@@ -580,17 +686,17 @@ fn geometric_once(
             );
             if !waypoints.is_empty() {
                 problem.phases[p].waypoints = waypoints;
-                retry.push(p);
+                detours.push(p);
             }
         }
-        if !retry.is_empty() {
+        if !detours.is_empty() {
             tracing::info!(
-                ?retry,
+                ?detours,
                 "phases failed from straight lines; retrying from the graph"
             );
-            match optim::optimise_phases(&problem, &options.optim, &retry) {
+            match optim::optimise_phases(&problem, &options.optim, &detours) {
                 Ok(again) => {
-                    for (p, r) in retry.iter().zip(again) {
+                    for (p, r) in detours.iter().zip(again) {
                         results[*p] = r;
                     }
                 }
@@ -650,7 +756,11 @@ fn geometric_once(
             Some(report),
         )));
     }
-    Ok((traj, report))
+    Ok(Solved {
+        trajectory: traj,
+        report,
+        detours,
+    })
 }
 
 /// Levels 2 and 3, the verifier and the goal check for one given candidate (an action sequence
