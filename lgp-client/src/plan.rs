@@ -426,7 +426,7 @@ struct Restart {
 const STANCE_HEADINGS: u64 = 8;
 
 /// One attempt of [`geometric`]; a [`Restart`] of keyframe `k` seeds its IK guess from a
-/// random stance (attempt `n`) instead of from the previous keyframe.
+/// random heading (seeded by its attempt) instead of from the previous keyframe.
 fn geometric_once(
     task: &Task,
     c: &Candidate,

@@ -132,6 +132,26 @@ fn sorting_verifies_for_five_seeds_and_drives_round_when_it_must() {
     );
 }
 
+/// Sorting seed 25: block_green lies 0.7 m in from the table's near edge and 0.33 m from its
+/// south edge. The first IK guess stands east of the table, the straight line there runs
+/// through it, and the graph's way round gives a 9.5 m plan. A fresh stance at the south edge,
+/// tried against that detour, gives about 5.6 m.
+#[test]
+fn a_graph_detour_loses_to_a_shorter_fresh_stance() {
+    let plans = plan_seeds("sorting", &[25]);
+    assert_verified("sorting", &plans);
+    let p = &plans[0].1;
+    assert!(
+        p.metrics.waypoint_queries > 0,
+        "the graph was asked for a detour"
+    );
+    assert!(
+        p.metrics.path_length_m < 7.0,
+        "base path {:.2} m: the detour was kept",
+        p.metrics.path_length_m
+    );
+}
+
 /// The object order of a candidate: the objects in the order they are picked.
 fn order(actions: &[lgp::pddl::GroundAction]) -> Vec<String> {
     actions

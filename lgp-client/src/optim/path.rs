@@ -843,6 +843,43 @@ mod tests {
     }
 
     #[test]
+    fn dense_checks_bound_the_hand_motion_as_the_verifier_does() {
+        let model = robots::RobotModel::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/pr2"),
+            &robots::LoadOptions::default(),
+        )
+        .expect("PR2 loads");
+        let pan = model
+            .joint_names()
+            .iter()
+            .position(|n| n == "r_shoulder_pan_joint")
+            .expect("PR2 has r_shoulder_pan_joint");
+        let a = model.rest().to_vec();
+        let mut b = a.clone();
+        b[pan] += 0.3;
+        let seg = [a, b];
+        let diff: Vec<f64> = seg[1].iter().zip(&seg[0]).map(|(x, y)| x - y).collect();
+        let by_joints = pieces(&model, &diff, 0.01, 1f64.to_radians());
+        let mut collider = Collider::new(&model);
+        let m = bound_hand_motion(&mut collider, &seg, by_joints, 0.01);
+        // One degree per piece leaves the hand moving more than a centimetre: more pieces.
+        assert!(m > by_joints, "{m} pieces, {by_joints} by joint steps");
+        let mut longest: f64 = 0.0;
+        let mut prev = collider.state_at(&seg[0]).ee_position(&model);
+        for i in 1..=m {
+            let p = collider
+                .state_at(&lerp(&seg[0], &seg[1], i as f64 / m as f64))
+                .ee_position(&model);
+            longest = longest.max((p - prev).norm());
+            prev = p;
+        }
+        assert!(
+            longest <= 0.0105,
+            "the hand moves {longest} m between checks"
+        );
+    }
+
+    #[test]
     fn object_bounds_ramp_from_the_ends() {
         let ends = Ends {
             object: (vec![-0.02, 0.5], vec![0.5, 0.0]),
