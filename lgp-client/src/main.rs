@@ -79,6 +79,10 @@ struct GraphArgs {
     /// The SVG file to write (its folder is created if missing).
     #[arg(long, default_value = "graph.svg")]
     out: PathBuf,
+    /// Draw a running reach-server's graph (e.g. http://127.0.0.1:50051) instead of building
+    /// one in-process; the queries go to the server and repair its graph.
+    #[arg(long)]
+    server: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -626,24 +630,61 @@ fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
             task.name
         );
     }
-    let ReachSource::InProcess(engine) = ReachSource::open(&task.workspace, None, None)? else {
-        anyhow::bail!("the graph picture needs the graph in-process");
-    };
-    let before = engine.snapshot();
+    let source = ReachSource::open(&task.workspace, a.server.as_deref(), None)?;
     let mut tally = QueryTally {
         asked: targets.len(),
         ..QueryTally::default()
     };
-    for (from, to) in &targets {
-        match engine.query_path(from, to) {
-            Ok(_) => tally.answered += 1,
-            Err(e) => {
-                tally.failed += 1;
-                tracing::debug!("query {from} -> {to} failed: {e}");
-            }
+    let mut count = |answer: Result<(), String>,
+                     from: &nalgebra::Point3<f64>,
+                     to: &nalgebra::Point3<f64>| match answer {
+        Ok(()) => tally.answered += 1,
+        Err(e) => {
+            tally.failed += 1;
+            tracing::debug!("query {from} -> {to} failed: {e}");
         }
-    }
-    let after = engine.snapshot();
+    };
+    let (before, after) = match &source {
+        ReachSource::InProcess(engine) => {
+            let before = engine.snapshot();
+            for (from, to) in &targets {
+                count(
+                    engine
+                        .query_path(from, to)
+                        .map(|_| ())
+                        .map_err(|e| e.to_string()),
+                    from,
+                    to,
+                );
+            }
+            (before, engine.snapshot())
+        }
+        ReachSource::Server {
+            url,
+            signature,
+            first,
+        } => {
+            let taken = first
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+                .take();
+            let grpc = match taken {
+                Some(g) => g,
+                None => Box::new(Grpc::connect(url, Some(signature))?),
+            };
+            let before = grpc.graph()?;
+            for (from, to) in &targets {
+                count(
+                    grpc.waypoints(from, to)
+                        .map(|_| ())
+                        .map_err(|e| e.to_string()),
+                    from,
+                    to,
+                );
+            }
+            (before, grpc.graph()?)
+        }
+    };
     let diff = GraphDiff::between(&before, &after);
     let title = format!(
         "{} (seed {}): reachability graph before and after {} queries",

@@ -301,6 +301,25 @@ impl ReachOracle for Grpc {
 }
 
 impl Grpc {
+    /// The server's whole graph (GetGraph), as a snapshot.
+    ///
+    /// # Errors
+    /// The RPC's failure, or [`OracleError::Service`] naming what is malformed in the reply.
+    pub fn graph(&self) -> Result<reach_server::graph::GraphSnapshot, OracleError> {
+        let mut request = tonic::Request::new(proto::GetGraphRequest {
+            workspace_signature: self.signature.clone(),
+        });
+        request.set_timeout(self.timeout);
+        let mut client = self.client.clone();
+        let g = self
+            .runtime
+            .block_on(client.get_graph(request))
+            .map_err(|s| status_error(&s))?
+            .into_inner();
+        g.into_snapshot()
+            .map_err(|e| OracleError::Service(format!("GetGraph: {e}")))
+    }
+
     fn path(&self, req: proto::QueryPathRequest) -> Result<Waypoints, OracleError> {
         let mut request = tonic::Request::new(req);
         request.set_timeout(self.timeout);

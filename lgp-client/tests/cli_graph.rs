@@ -101,3 +101,109 @@ fn a_cabinet_scene_queries_its_steps() {
     let svg = std::fs::read_to_string(&out).unwrap();
     assert!(svg.contains(">after 3 queries<"));
 }
+
+#[test]
+fn a_served_graph_is_drawn_and_repaired_by_the_queries() {
+    use std::sync::Arc;
+
+    let task = lgp::task::Task::load(&root().join("scenarios/pick_place.toml"), 3).unwrap();
+    let engine = Arc::new(
+        reach_server::Engine::open(
+            Arc::clone(&task.workspace),
+            Arc::new(reach_server::store::MemoryStore::new()),
+        )
+        .unwrap(),
+    );
+    engine.build(&mut |_| {}).unwrap();
+    let nodes_before = engine.snapshot().nodes.len();
+    let served = Arc::clone(&engine);
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    let server = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            reach_server::service::serve(served, listener, async move {
+                let _ = stop_rx.await;
+            })
+            .await
+            .unwrap();
+        });
+    });
+    let addr = addr_rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("graph.svg");
+    let url = format!("http://{addr}");
+    let o = lgp(&[
+        "graph",
+        "scenarios/pick_place.toml",
+        "--queries",
+        "5",
+        "--seed",
+        "3",
+        "--server",
+        &url,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let nodes_after = engine.snapshot().nodes.len();
+    stop_tx.send(()).unwrap();
+    server.join().unwrap();
+    assert!(
+        o.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.starts_with(&format!("graph pick_place: before {nodes_before} nodes")),
+        "{stdout}"
+    );
+    assert!(stdout.contains("after 5 queries (5 answered"), "{stdout}");
+    // The queries went to the server and repaired its graph (their end points at least).
+    assert!(
+        nodes_after > nodes_before,
+        "{nodes_before} -> {nodes_after}"
+    );
+    assert!(
+        stdout.contains(&format!("{nodes_after} nodes")),
+        "the picture's after-graph is the server's: {stdout}"
+    );
+    let svg = std::fs::read_to_string(&out).unwrap();
+    assert!(svg.contains(">after 5 queries<"));
+    assert!(svg.contains(r#"class="added-node""#));
+}
+
+#[test]
+fn no_server_there_is_one_error_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("graph.svg");
+    // Port 9 (discard) on loopback: nothing of ours listens there.
+    let o = lgp(&[
+        "graph",
+        "scenarios/pick_place.toml",
+        "--server",
+        "http://127.0.0.1:9",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let errors: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("error: "))
+        .collect();
+    assert_eq!(errors.len(), 1, "{stderr}");
+    assert!(
+        errors[0].contains("cannot reach the reach-server"),
+        "{stderr}"
+    );
+    assert!(!out.exists());
+}

@@ -231,6 +231,74 @@ impl Graph {
     }
 }
 
+impl Graph {
+    /// The snapshot a [`Graph`] from the wire describes, for tools that draw or compare a
+    /// served graph (`next_id` is one past the largest node id; build time and counters are
+    /// not on the wire and come back zero).
+    ///
+    /// # Errors
+    /// What is malformed: a node without a position or with an unknown origin, or an edge
+    /// naming a node the graph does not hold (removed edges may name removed nodes).
+    pub fn into_snapshot(self) -> Result<crate::graph::GraphSnapshot, String> {
+        use crate::graph;
+        let mut nodes = Vec::with_capacity(self.nodes.len());
+        for n in self.nodes {
+            let position = n
+                .position
+                .as_ref()
+                .ok_or_else(|| format!("graph node {} has no position", n.id))?;
+            let origin = match NodeOrigin::try_from(n.origin) {
+                Ok(NodeOrigin::Sampled) => graph::NodeOrigin::Sampled,
+                Ok(NodeOrigin::Enhanced) => graph::NodeOrigin::Enhanced,
+                Ok(NodeOrigin::Endpoint) => graph::NodeOrigin::Endpoint,
+                _ => return Err(format!("graph node {} has origin {}", n.id, n.origin)),
+            };
+            nodes.push(graph::Node {
+                id: n.id,
+                position: [position.x, position.y, position.z],
+                q: n.q,
+                ik_cost: n.ik_cost,
+                origin,
+            });
+        }
+        let ids: std::collections::HashSet<u32> = nodes.iter().map(|n| n.id).collect();
+        let mut edges = Vec::with_capacity(self.edges.len());
+        for e in self.edges {
+            if !ids.contains(&e.from_id) || !ids.contains(&e.to_id) {
+                return Err(format!(
+                    "graph edge {} - {} names a node the graph does not hold",
+                    e.from_id, e.to_id
+                ));
+            }
+            edges.push((
+                e.from_id,
+                e.to_id,
+                graph::Edge {
+                    cost: e.cost,
+                    checked: e.checked,
+                },
+            ));
+        }
+        Ok(graph::GraphSnapshot {
+            next_id: nodes.iter().map(|n| n.id + 1).max().unwrap_or(0),
+            nodes,
+            edges,
+            removed: self
+                .removed_edges
+                .into_iter()
+                .map(|r| graph::RemovedEdge {
+                    from_id: r.from_id,
+                    to_id: r.to_id,
+                    reason: r.reason,
+                })
+                .collect(),
+            built: self.built,
+            build_seconds: 0.0,
+            counters: graph::GraphCounters::default(),
+        })
+    }
+}
+
 impl From<crate::engine::LatencySummary> for LatencySummary {
     fn from(l: crate::engine::LatencySummary) -> LatencySummary {
         LatencySummary {
@@ -275,6 +343,57 @@ mod tests {
             .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
             .build_v1()
             .expect("reflection accepts the descriptor set");
+    }
+
+    #[test]
+    fn a_graph_comes_back_from_the_wire_as_it_left() {
+        use crate::graph;
+        let node = |id: u32, origin| graph::Node {
+            id,
+            position: [id as f64, 0.5, 1.0],
+            q: vec![0.1, 0.2, 0.3],
+            ik_cost: 0.25,
+            origin,
+        };
+        let snap = graph::GraphSnapshot {
+            nodes: vec![
+                node(0, graph::NodeOrigin::Sampled),
+                node(4, graph::NodeOrigin::Enhanced),
+                node(7, graph::NodeOrigin::Endpoint),
+            ],
+            edges: vec![(
+                0,
+                4,
+                graph::Edge {
+                    cost: 1.5,
+                    checked: true,
+                },
+            )],
+            removed: vec![graph::RemovedEdge {
+                from_id: 4,
+                to_id: 9,
+                reason: "collision between a and b".to_string(),
+            }],
+            next_id: 8,
+            built: true,
+            build_seconds: 0.0,
+            counters: graph::GraphCounters::default(),
+        };
+        let wire = Graph::from_snapshot(snap.clone(), "sig");
+        let bytes = wire.encode_to_vec();
+        let back = Graph::decode(bytes.as_slice())
+            .unwrap()
+            .into_snapshot()
+            .unwrap();
+        assert_eq!(back, snap);
+
+        let mut bad = Graph::from_snapshot(snap, "sig");
+        bad.edges[0].to_id = 5;
+        let e = bad.into_snapshot().unwrap_err();
+        assert!(
+            e.contains("edge 0 - 5") && e.contains("does not hold"),
+            "{e}"
+        );
     }
 
     #[test]
