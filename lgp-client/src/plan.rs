@@ -348,8 +348,9 @@ fn geometric(
 /// A verified solution whose phase `p` needed the graph's detour (its straight line ran into
 /// an obstacle) may have a shorter alternative: standing elsewhere at keyframe `p`, e.g. on the
 /// near side of the table instead of driving round it to where the first guess stood. Tries
-/// fresh stances for keyframe `p` with straight lines only, up to the restarts left after
-/// `attempts`, and keeps the cheaper of the first verified one and `done`. (Sorting, 100
+/// fresh stances with straight lines only, for keyframe `p` and then for whichever keyframe
+/// the last trial failed at, up to the restarts left after `attempts`, and keeps the cheaper
+/// of the first verified one and `done`. (Sorting, 100
 /// seeds: without this rlgp's base paths were 12 % longer than the straight-line baseline's on
 /// the seeds both solved; with it, 0.4 %. The fresh stance was the cheaper in 31 of the 33
 /// comparisons that verified one.)
@@ -366,10 +367,12 @@ fn shorter_stance(
         return (done.trajectory, done.report);
     };
     let model = task.workspace.model();
-    for n in attempts + 1..=options.keyframe_restarts {
+    // As in `geometric`, a failed trial moves the next one to the keyframe that failed.
+    let mut keyframe = p;
+    for n in attempts + 1..=STANCE_TRIALS * options.keyframe_restarts {
         stats.restarts += 1;
         let fresh = Restart {
-            keyframe: p,
+            keyframe,
             attempt: n as u64,
             headings: STANCE_HEADINGS,
         };
@@ -377,11 +380,12 @@ fn shorter_stance(
             Ok(alt) => alt,
             Err(f) => {
                 tracing::info!(
-                    phase = p,
+                    keyframe,
                     "a fresh stance failed: {} ({})",
                     f.0.reason,
                     f.0.level
                 );
+                keyframe = f.0.action_index.unwrap_or(keyframe);
                 continue;
             }
         };
@@ -420,6 +424,11 @@ struct Restart {
     /// Headings to try, in turn, until IK finds a stance (1 for a plain restart).
     headings: u64,
 }
+
+/// [`shorter_stance`] may try this many times [`PlanOptions::keyframe_restarts`] fresh stances
+/// (drawer_two, 100 seeds: with one times, the trials ran out on 11 seeds whose detour was 5-6 m
+/// longer than the baseline's plan).
+const STANCE_TRIALS: usize = 2;
 
 /// Headings [`shorter_stance`] tries for IK at the keyframe it moves: at a block deep on a
 /// table, IK from a random heading often ends with the base in the table.
