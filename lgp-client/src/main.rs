@@ -372,17 +372,24 @@ impl ReachSource {
                 url,
                 signature,
                 first,
-            } => {
-                let taken = first
-                    .lock()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner)
-                    .take();
-                match taken {
-                    Some(grpc) => Ok(grpc),
-                    None => Ok(Box::new(Grpc::connect(url, Some(signature))?)),
-                }
-            }
+            } => Ok(server_connection(url, signature, first)?),
         }
+    }
+}
+
+/// The connection that checked the server, if nobody has taken it yet, or a new one.
+fn server_connection(
+    url: &str,
+    signature: &str,
+    first: &Mutex<Option<Box<Grpc>>>,
+) -> Result<Box<Grpc>, OracleError> {
+    let taken = first
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .take();
+    match taken {
+        Some(grpc) => Ok(grpc),
+        None => Ok(Box::new(Grpc::connect(url, Some(signature))?)),
     }
 }
 
@@ -664,14 +671,7 @@ fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
             signature,
             first,
         } => {
-            let taken = first
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                .take();
-            let grpc = match taken {
-                Some(g) => g,
-                None => Box::new(Grpc::connect(url, Some(signature))?),
-            };
+            let grpc = server_connection(url, signature, first)?;
             let before = grpc.graph()?;
             for (from, to) in &targets {
                 count(
