@@ -516,20 +516,23 @@ fn carried_object_clears_a_low_wall() {
             },
         ],
     };
-    // The block's bounding sphere against the wall alone (the table is its support at the ends).
+    // The block (its box, as the verifier checks it) against the wall alone: the table is its
+    // support at the ends.
     let mut wall_only = CollisionWorld::new();
     for b in w.bodies().iter().filter(|b| b.name == "low_wall") {
         wall_only
             .add(&b.name, b.shape.clone(), b.world_from_body)
             .expect("valid");
     }
-    let radius = Vector3::new(0.025, 0.025, 0.05).norm();
+    let block_shape = robots::FreeShape::new(&block).expect("valid");
     let mut fk = FkState::new(&m);
+    let mut near = Vec::new();
     let mut object_clear = |q: &[f64]| -> Option<String> {
         fk.update(&m, q);
-        let centre = fk.ee_pose(&m) * ee_from_object * Point3::origin();
-        let (_, d) = wall_only.point_distance(&centre).expect("one body");
-        (d < radius).then(|| format!("block sphere {:.3} m into the wall", radius - d))
+        let pose = fk.ee_pose(&m) * ee_from_object;
+        wall_only.shape_proximities(&block_shape, &pose, 0.0, &mut near);
+        near.first()
+            .map(|p| format!("block {:.3} m into the wall", -p.distance))
     };
     // The straight carrying motion (the baseline) drags the block through the wall.
     let initial = initial_path(&problem, &options).expect("valid");
@@ -562,8 +565,9 @@ fn carried_object_clears_a_low_wall() {
         kfs.iterations,
         traj.points.len()
     );
+    // The wall's top is at 0.75 m and the block is 0.1 m tall.
     assert!(
-        lift > 0.73 + radius,
+        lift > 0.75 + 0.05,
         "the block must pass above the wall ({lift})"
     );
 }

@@ -264,6 +264,81 @@ impl CollisionWorld {
     }
 }
 
+/// A free rigid shape (a carried object, say) prepared for distance queries against a
+/// [`CollisionWorld`] ([`CollisionWorld::shape_proximities`]).
+#[derive(Debug, Clone)]
+pub struct FreeShape {
+    parry: SharedShape,
+    /// Pose of the parry shape in the shape's own frame (non-zero for an off-centre hull).
+    local: Isometry3<f64>,
+}
+
+impl FreeShape {
+    /// Prepares `shape`. Errors on invalid dimensions or a degenerate convex hull.
+    pub fn new(shape: &Shape) -> Result<FreeShape, String> {
+        shape.validate()?;
+        let (parry, local) = shape
+            .to_parry()
+            .ok_or_else(|| "degenerate convex hull".to_string())?;
+        Ok(FreeShape { parry, local })
+    }
+}
+
+/// A signed distance between a [`FreeShape`] and a world body, with witness points.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShapeProximity {
+    /// World body (index into [`CollisionWorld::bodies`]).
+    pub body: usize,
+    /// Signed distance in metres (negative: penetration depth).
+    pub distance: f64,
+    /// Witness point on the free shape (world frame).
+    pub point_shape: Point3<f64>,
+    /// Witness point on the body (world frame).
+    pub point_body: Point3<f64>,
+    /// Unit normal pointing from the free shape towards the body (world frame): moving
+    /// `point_shape` along `-normal` increases the distance.
+    pub normal: Vector3<f64>,
+}
+
+impl CollisionWorld {
+    /// Every body whose signed distance to `shape` placed at `world_from_shape` is below
+    /// `margin`, appended to `out` (cleared first). Broad phase on AABBs, as [`proximities`].
+    pub fn shape_proximities(
+        &self,
+        shape: &FreeShape,
+        world_from_shape: &Isometry3<f64>,
+        margin: f64,
+        out: &mut Vec<ShapeProximity>,
+    ) {
+        out.clear();
+        let pose = to_pose(&(world_from_shape * shape.local));
+        let aabb = shape.parry.compute_aabb(&pose);
+        if !self
+            .bounds
+            .as_ref()
+            .is_some_and(|b| aabbs_overlap(&aabb, b, margin))
+        {
+            return;
+        }
+        for (b, body) in self.bodies.iter().enumerate() {
+            if !aabbs_overlap(&aabb, &body.aabb, margin) {
+                continue;
+            }
+            if let Ok(Some(c)) =
+                query::contact(&pose, &*shape.parry, &body.pose, &*body.parry, margin)
+            {
+                out.push(ShapeProximity {
+                    body: b,
+                    distance: c.dist,
+                    point_shape: to_point(c.point1),
+                    point_body: to_point(c.point2),
+                    normal: Vector3::new(c.normal1.x, c.normal1.y, c.normal1.z),
+                });
+            }
+        }
+    }
+}
+
 fn merged(a: &Aabb, b: &Aabb) -> Aabb {
     Aabb::new(a.mins.min(b.mins), a.maxs.max(b.maxs))
 }
@@ -667,5 +742,52 @@ mod tests {
             "{:?}",
             m.warnings()
         );
+    }
+
+    #[test]
+    fn a_free_box_knows_its_distance_and_its_tilt() {
+        let mut w = CollisionWorld::new();
+        let table = Shape::Box {
+            half_extents: Vector3::new(0.5, 0.5, 0.05),
+        };
+        w.add(
+            "table",
+            table.clone(),
+            Isometry3::translation(0.0, 0.0, 0.6),
+        )
+        .expect("valid");
+        w.add("far", table, Isometry3::translation(5.0, 0.0, 0.6))
+            .expect("valid");
+        let block = FreeShape::new(&Shape::Box {
+            half_extents: Vector3::new(0.025, 0.025, 0.05),
+        })
+        .expect("valid");
+        let mut out = Vec::new();
+        // 2 cm above the top (z = 0.65).
+        let above = Isometry3::translation(0.0, 0.0, 0.72);
+        w.shape_proximities(&block, &above, 0.1, &mut out);
+        assert_eq!(out.len(), 1, "{out:?}");
+        assert_eq!(out[0].body, 0);
+        assert!((out[0].distance - 0.02).abs() < 1e-9, "{out:?}");
+        assert!(out[0].normal.z < -0.99, "{out:?}");
+        // Resting on the top and tilted by 0.2 rad about x: a bottom edge goes into the table,
+        // which a bounding sphere of the same centre would not tell from the upright block.
+        let tilted = Isometry3::new(Vector3::new(0.0, 0.0, 0.70), Vector3::new(0.2, 0.0, 0.0));
+        w.shape_proximities(&block, &tilted, 0.1, &mut out);
+        let expected = -(0.025 * 0.2f64.sin() + 0.05 * 0.2f64.cos() - 0.05);
+        assert!(
+            (out[0].distance - expected).abs() < 1e-6,
+            "{} vs {expected}",
+            out[0].distance
+        );
+        // Beyond the margin: nothing.
+        w.shape_proximities(
+            &block,
+            &Isometry3::translation(0.0, 0.0, 0.9),
+            0.1,
+            &mut out,
+        );
+        assert!(out.is_empty(), "{out:?}");
+        assert!(FreeShape::new(&Shape::Sphere { radius: -1.0 }).is_err());
     }
 }

@@ -31,7 +31,7 @@ pub mod kinematics;
 pub mod model;
 pub mod scene;
 
-pub use collision::{CollisionWorld, Proximity, ProximityOther};
+pub use collision::{CollisionWorld, FreeShape, Proximity, ProximityOther, ShapeProximity};
 pub use error::RobotError;
 pub use geometry::Shape;
 pub use ik::{IkFailure, IkOptions, IkSolution, IkSolver};

@@ -1,25 +1,25 @@
 //! Collision constraints for the optimisers: the world of a phase (static world plus placed
-//! bodies), signed-distance rows with analytic Jacobians, the carried object as a bounding
-//! sphere, and the dense segment check.
+//! bodies), signed-distance rows with analytic Jacobians, the carried object as its own shape,
+//! and the dense segment check.
 
-use nalgebra::{Matrix3xX, Point3, Vector3};
-use robots::collision::{self, CollisionWorld, Proximity, ProximityOther};
+use nalgebra::{Isometry3, Matrix3xX};
+use robots::collision::{
+    self, CollisionWorld, FreeShape, Proximity, ProximityOther, ShapeProximity,
+};
 use robots::{FkState, JointKind, RobotModel};
 
 use super::sqp::Rows;
 use crate::trajectory::PhaseGeometry;
 
-/// The carried object, modelled as its bounding sphere rigidly attached to the end effector.
+/// The carried object: its shape rigidly attached to the end effector.
 #[derive(Debug, Clone)]
 pub(crate) struct Carried {
     /// Object name.
     pub(crate) name: String,
-    /// Sphere centre in the frame the end-effector link is attached to.
-    centre_in_frame: Point3<f64>,
-    /// Sphere radius (half the diagonal of the object's bounding box).
-    pub(crate) radius: f64,
-    /// One single-body world per body of the phase world (same order), for point distances.
-    bodies: Vec<CollisionWorld>,
+    /// Object pose in the frame the end-effector link is attached to.
+    frame_from_object: Isometry3<f64>,
+    /// The object's shape, for signed distances to the phase world's bodies.
+    shape: FreeShape,
 }
 
 /// The geometry one configuration is checked against.
@@ -45,25 +45,16 @@ impl PhaseScene {
         let carried = match &geometry.attached {
             None => None,
             Some(a) => {
-                a.shape
-                    .validate()
+                let shape = FreeShape::new(&a.shape)
                     .map_err(|m| format!("attached object '{}': {m}", a.object))?;
-                let (centre, half) = a.shape.local_aabb();
-                let mut bodies = Vec::with_capacity(w.len());
-                for b in w.bodies() {
-                    let mut single = CollisionWorld::new();
-                    single.add(&b.name, b.shape.clone(), b.world_from_body)?;
-                    bodies.push(single);
-                }
                 let frame_from_ee = model
                     .link_index(model.ee_link_name())
                     .map(|l| model.links()[l].frame_from_link)
                     .unwrap_or_else(nalgebra::Isometry3::identity);
                 Some(Carried {
                     name: a.object.clone(),
-                    centre_in_frame: frame_from_ee * (a.ee_from_object * centre),
-                    radius: half.norm(),
-                    bodies,
+                    frame_from_object: frame_from_ee * a.ee_from_object,
+                    shape,
                 })
             }
         };
@@ -131,6 +122,7 @@ pub(crate) struct Collider<'m> {
     pj: Matrix3xX<f64>,
     pj2: Matrix3xX<f64>,
     prox: Vec<Proximity>,
+    object_prox: Vec<ShapeProximity>,
     grad: Vec<f64>,
 }
 
@@ -148,6 +140,7 @@ impl<'m> Collider<'m> {
             pj: Matrix3xX::zeros(n),
             pj2: Matrix3xX::zeros(n),
             prox: Vec::new(),
+            object_prox: Vec::new(),
             grad: vec![0.0; n],
         }
     }
@@ -220,25 +213,37 @@ impl<'m> Collider<'m> {
         }
     }
 
-    /// World centre of the carried sphere at the state's configuration (call after `update`).
-    fn sphere_centre(&self, carried: &Carried) -> Point3<f64> {
-        self.state.frame(self.ee_frame) * carried.centre_in_frame
+    /// Signed distances of the carried object to the phase world's bodies closer than
+    /// `within` at the state's configuration (call after `update`), into `object_prox`.
+    fn object_proximities(&mut self, scene: &PhaseScene, carried: &Carried, within: f64) {
+        let pose = self.state.frame(self.ee_frame) * carried.frame_from_object;
+        scene
+            .world
+            .shape_proximities(&carried.shape, &pose, within, &mut self.object_prox);
     }
 
-    /// Signed clearance of the carried sphere to every body of the phase world at `q`.
-    pub(crate) fn object_clearances(&mut self, scene: &PhaseScene, q: &[f64], out: &mut Vec<f64>) {
+    /// Signed clearance of the carried object to every body of the phase world at `q`, one
+    /// value per body; bodies `within` or further away get `INFINITY`.
+    pub(crate) fn object_clearances(
+        &mut self,
+        scene: &PhaseScene,
+        q: &[f64],
+        within: f64,
+        out: &mut Vec<f64>,
+    ) {
         out.clear();
         let Some(carried) = &scene.carried else {
             return;
         };
+        out.resize(scene.world.len(), f64::INFINITY);
         self.state.update(self.model, q);
-        let c = self.sphere_centre(carried);
-        for body in &carried.bodies {
-            out.push(point_distance(body, &c) - carried.radius);
+        self.object_proximities(scene, carried, within);
+        for p in &self.object_prox {
+            out[p.body] = p.distance;
         }
     }
 
-    /// Appends rows `clearance_j + grad . dq >= bound_j` for the carried sphere against every
+    /// Appends rows `clearance_j + grad . dq >= bound_j` for the carried object against every
     /// body `j` whose clearance is below `bound_j + band` (`blocks` as for
     /// [`Collider::robot_rows`]).
     pub(crate) fn object_rows(
@@ -253,37 +258,33 @@ impl<'m> Collider<'m> {
         let Some(carried) = &scene.carried else {
             return;
         };
+        let Some(within) = bounds
+            .iter()
+            .copied()
+            .filter(|b| b.is_finite())
+            .reduce(f64::max)
+        else {
+            return;
+        };
         let model = self.model;
         let n = model.dof();
         self.state.update(model, q);
-        let c = self.sphere_centre(carried);
-        let mut jac_ready = false;
-        for (body, &bound) in carried.bodies.iter().zip(bounds) {
-            let clearance = point_distance(body, &c) - carried.radius;
-            if clearance >= bound + band {
+        self.object_proximities(scene, carried, (within + band).max(1e-6));
+        for i in 0..self.object_prox.len() {
+            let p = self.object_prox[i];
+            let bound = bounds[p.body];
+            if p.distance >= bound + band {
                 continue;
             }
-            if !jac_ready {
-                self.state
-                    .point_jacobian(model, self.ee_frame, &c, &mut self.pj);
-                jac_ready = true;
-            }
-            // Gradient of the point distance by central differences (the distance is only
-            // available as a value); analytic chain rule through the point Jacobian.
-            let h = 1e-6;
-            let mut g = Vector3::zeros();
-            for k in 0..3 {
-                let mut cp = c;
-                let mut cm = c;
-                cp[k] += h;
-                cm[k] -= h;
-                g[k] = (point_distance(body, &cp) - point_distance(body, &cm)) / (2.0 * h);
-            }
+            // d(distance)/dq = -n^T J at the object's witness point (rigid with the hand).
+            self.state
+                .point_jacobian(model, self.ee_frame, &p.point_shape, &mut self.pj);
             for col in 0..n {
-                self.grad[col] =
-                    g.x * self.pj[(0, col)] + g.y * self.pj[(1, col)] + g.z * self.pj[(2, col)];
+                self.grad[col] = -(p.normal.x * self.pj[(0, col)]
+                    + p.normal.y * self.pj[(1, col)]
+                    + p.normal.z * self.pj[(2, col)]);
             }
-            push_blocks(rows, &self.grad, blocks, clearance - bound);
+            push_blocks(rows, &self.grad, blocks, p.distance - bound);
         }
     }
 
@@ -374,7 +375,9 @@ impl<'m> Collider<'m> {
         scratch: &mut Vec<f64>,
     ) -> Option<Contact> {
         let carried = scene.carried.as_ref()?;
-        self.object_clearances(scene, q, scratch);
+        // Only bodies closer than their bound can fall short of it.
+        let within = bounds.iter().copied().fold(0.0, f64::max) + 1e-6;
+        self.object_clearances(scene, q, within, scratch);
         let (j, d, b) = scratch
             .iter()
             .zip(bounds)
@@ -403,10 +406,6 @@ fn push_blocks(rows: &mut Rows, grad: &[f64], blocks: &[(usize, f64)], rhs: f64)
         }),
         rhs,
     );
-}
-
-fn point_distance(world: &CollisionWorld, p: &Point3<f64>) -> f64 {
-    world.point_distance(p).map_or(f64::INFINITY, |(_, d)| d)
 }
 
 /// "collision between link and body" / "self-collision between link and link".
@@ -446,7 +445,7 @@ pub(crate) fn pieces(model: &RobotModel, diff: &[f64], linear: f64, angular: f64
 mod tests {
     use super::*;
     use crate::trajectory::{Attachment, PlacedBody};
-    use nalgebra::Isometry3;
+    use nalgebra::Vector3;
     use robots::{LoadOptions, Shape};
 
     fn pr2() -> RobotModel {
@@ -562,9 +561,9 @@ mod tests {
         assert!(checked >= 3, "checked {checked} pairs");
     }
 
-    /// Carried sphere rows: the gradient matches central differences of the clearance.
+    /// Carried object rows: the gradient matches central differences of the clearance.
     #[test]
-    fn carried_sphere_jacobian_matches_finite_differences() {
+    fn carried_object_jacobian_matches_finite_differences() {
         let m = pr2();
         let scene = PhaseScene::new(
             &table_world(),
@@ -587,7 +586,7 @@ mod tests {
         c.object_rows(&scene, &q, &[(0, 1.0)], &[0.0], 10.0, &mut rows);
         assert_eq!(rows.len(), 1);
         let mut base = Vec::new();
-        c.object_clearances(&scene, &q, &mut base);
+        c.object_clearances(&scene, &q, 10.0, &mut base);
         assert!((rows.rhs(0) - base[0]).abs() < 1e-12);
         let (idx, val) = rows.row(0);
         let h = 1e-6;
@@ -597,9 +596,9 @@ mod tests {
             let mut qm = q.clone();
             qp[j] += h;
             qm[j] -= h;
-            c.object_clearances(&scene, &qp, &mut out);
+            c.object_clearances(&scene, &qp, 10.0, &mut out);
             let dp = out[0];
-            c.object_clearances(&scene, &qm, &mut out);
+            c.object_clearances(&scene, &qm, 10.0, &mut out);
             let fd = (dp - out[0]) / (2.0 * h);
             let analytic = idx
                 .iter()

@@ -348,7 +348,8 @@ fn assemble(model: &RobotModel, start: &[f64], phases: Vec<Vec<Vec<f64>>>) -> Tr
 /// What the fixed ends of a phase already touch.
 #[derive(Debug, Default)]
 struct Ends {
-    /// Carried-sphere clearance to each body at the start and at the end.
+    /// Carried-object clearance to each body at the start and at the end (`INFINITY` beyond
+    /// `margin`).
     object: (Vec<f64>, Vec<f64>),
     /// Robot pairs closer than the margin at either end: (link, other, at start, at end), with
     /// `+inf` at an end where the pair is not that close.
@@ -368,7 +369,7 @@ fn ramp(d: f64, u: f64, margin: f64, rho: f64) -> f64 {
     }
 }
 
-/// Required clearance of the carried sphere to each body at phase fraction `s`.
+/// Required clearance of the carried object to each body at phase fraction `s`.
 fn object_bounds(ends: &Ends, s: f64, margin: f64, rho: f64) -> Vec<f64> {
     ends.object
         .0
@@ -407,8 +408,8 @@ fn measure_ends(
     let (first, last) = (&points[0], &points[points.len() - 1]);
     let mut ends = Ends::default();
     if scene.carried.is_some() {
-        collider.object_clearances(scene, first, &mut ends.object.0);
-        collider.object_clearances(scene, last, &mut ends.object.1);
+        collider.object_clearances(scene, first, margin, &mut ends.object.0);
+        collider.object_clearances(scene, last, margin, &mut ends.object.1);
     }
     for (link, other, d) in collider.contacts(scene, first, margin) {
         ends.contacts.push((link, other, d, f64::INFINITY));
@@ -583,8 +584,9 @@ fn check_phase(
                     .into_iter()
                     .map(|b| b.min(0.0))
                     .collect();
+                // No slack: the verifier rejects any overlap of the carried object.
                 if let Some(c) = collider.worst_object(scene, &q, &bounds, &mut scratch) {
-                    bad |= consider(step, c, tol);
+                    bad |= consider(step, c, 0.0);
                 }
             }
             if bad {
