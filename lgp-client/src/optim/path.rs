@@ -448,6 +448,7 @@ fn solve_phase(
     let ends = measure_ends(collider, scene, &points, options.margin);
     let mut checkpoints: Vec<(usize, f64)> = Vec::new();
     let mut round = 0;
+    let mut previous = None;
     loop {
         if steps >= 2 {
             let mut nlp = PhaseNlp::new(
@@ -485,7 +486,12 @@ fn solve_phase(
         let Some((step, contact)) = check.worst else {
             return Ok(points);
         };
-        if round >= options.max_refinements || steps < 2 {
+        // A deep collision the last solve did not reduce is a local minimum (the straight
+        // line through a table): more rounds of checkpoints do not get out of it.
+        let stalled = previous.is_some_and(|p: f64| {
+            contact.deficit() > STALLED_DEPTH && contact.deficit() > STALLED_RATIO * p
+        });
+        if round >= options.max_refinements || steps < 2 || stalled {
             let reason = if contact.required > 0.0 && contact.distance >= 0.0 {
                 format!(
                     "{} ({:.3} m, below the margin of {:.3} m)",
@@ -501,6 +507,7 @@ fn solve_phase(
             });
         }
         round += 1;
+        previous = Some(contact.deficit());
         for c in check.colliding {
             if !checkpoints
                 .iter()
@@ -511,6 +518,14 @@ fn solve_phase(
         }
     }
 }
+
+/// [`solve_phase`] gives up on a phase whose worst collision is deeper than this (metres) ...
+const STALLED_DEPTH: f64 = 0.1;
+/// ... and more than this fraction of what it was before the last round. Sorting, 30 seeds: the
+/// phases that failed in the end used a third of all QP solves; this rule stopped 38 of 277
+/// phase solves early and saved 13 % of the QP solves, and one of the 38 would have succeeded
+/// a round later (its straight line then goes to the graph's detour in rlgp mode).
+const STALLED_RATIO: f64 = 0.8;
 
 /// Result of the dense check of a phase.
 struct PhaseCheck {
