@@ -591,6 +591,7 @@ fn geometric_once(
             world,
             start: q0.to_vec(),
             keyframes: specs,
+            carries: carries(&c.actions),
         },
         &options.optim,
     )
@@ -875,6 +876,28 @@ fn graph_waypoints(
 /// Things exempt from collisions in the phase that ends at action `k`: the object action `k`
 /// picks and the knob that action `k` takes or moves (the hand closes round them), and the
 /// object action `k - 1` placed or dropped and the knob it let go of (the hand opens round them).
+/// `(pick, place)` keyframe pairs of the objects the hand carries from a pick to a place or a
+/// drop ([`KeyframeProblem::carries`]).
+fn carries(actions: &[GroundAction]) -> Vec<(usize, usize)> {
+    let mut picked: Option<(usize, &str)> = None;
+    let mut out = Vec::new();
+    for (k, a) in actions.iter().enumerate() {
+        let object = a.args.first().map(String::as_str);
+        match a.name.as_str() {
+            "pick" => picked = object.map(|o| (k, o)),
+            "place" | "drop" => {
+                if let (Some((j, held)), Some(o)) = (picked.take(), object)
+                    && held == o
+                {
+                    out.push((j, k));
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
 fn exempt(c: &Candidate, k: usize, knob: Option<&str>) -> Vec<String> {
     let mut out = exempt_at_keyframe(c, k, knob);
     if k > 0

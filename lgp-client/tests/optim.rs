@@ -172,6 +172,7 @@ fn keyframes_over_a_table_are_found() {
                     initial: q,
                 })
                 .collect(),
+            carries: Vec::new(),
         };
         let t0 = Instant::now();
         let sol = optimise_keyframes(&problem, &options)
@@ -207,6 +208,70 @@ fn keyframes_over_a_table_are_found() {
     }
 }
 
+/// Angle between the world's up axis and that of an object picked upright at `pick` and held
+/// rigidly to `place`.
+fn tilt_after_carry(m: &RobotModel, pick: &[f64], place: &[f64]) -> f64 {
+    let mut fk = FkState::new(m);
+    fk.update(m, pick);
+    let at_pick = fk.ee_pose(m).rotation;
+    fk.update(m, place);
+    let up = fk.ee_pose(m).rotation * (at_pick.inverse() * Vector3::z());
+    up.z.clamp(-1.0, 1.0).acos()
+}
+
+#[test]
+fn a_carried_object_is_placed_upright() {
+    let m = pr2();
+    let w = world(TABLE);
+    let start = m.rest().to_vec();
+    let (pick, place) = (Point3::new(1.25, -0.2, 0.80), Point3::new(1.25, 0.2, 0.80));
+    // Top grasps within 20 degrees; the guesses lean 15 degrees one way at the pick and the
+    // other way at the place, so the block would be let go of 30 degrees off upright.
+    let leaning = |angle: f64| AxisAlignment {
+        ee_axis: Vector3::x_axis(),
+        world_axis: nalgebra::Unit::new_normalize(Vector3::new(angle.sin(), 0.0, -angle.cos())),
+        tolerance: 0.02,
+    };
+    let q_pick = ik(&m, &w, pick, Some(leaning(0.26)), &start);
+    let q_place = ik(&m, &w, place, Some(leaning(-0.26)), &q_pick);
+    let spec = |target, initial| KeyframeSpec {
+        target,
+        tolerance: 0.005,
+        approach: Some(AxisAlignment {
+            tolerance: 20f64.to_radians(),
+            ..top_down()
+        }),
+        geometry: empty_geometry(),
+        initial,
+    };
+    let problem = |carries| KeyframeProblem {
+        model: &m,
+        world: &w,
+        start: start.clone(),
+        keyframes: vec![spec(pick, q_pick.clone()), spec(place, q_place.clone())],
+        carries,
+    };
+    let options = OptimOptions::default();
+    let free = optimise_keyframes(&problem(Vec::new()), &options).unwrap_or_else(|e| panic!("{e}"));
+    let free_tilt = tilt_after_carry(&m, &free.configurations[0], &free.configurations[1]);
+    assert!(
+        free_tilt > 2.0 * lgp::optim::LEVEL_TOLERANCE,
+        "without the carry the block already stands upright ({:.1} degrees)",
+        free_tilt.to_degrees()
+    );
+    let level =
+        optimise_keyframes(&problem(vec![(0, 1)]), &options).unwrap_or_else(|e| panic!("{e}"));
+    let tilt = tilt_after_carry(&m, &level.configurations[0], &level.configurations[1]);
+    assert!(
+        tilt <= lgp::optim::LEVEL_TOLERANCE + 1e-6,
+        "placed {:.1} degrees off upright",
+        tilt.to_degrees()
+    );
+    // A carry must run from an earlier keyframe to a later one.
+    let err = optimise_keyframes(&problem(vec![(1, 0)]), &options).expect_err("invalid carry");
+    assert!(err.to_string().contains("carry (1, 0)"), "{err}");
+}
+
 #[test]
 fn unreachable_target_names_the_keyframe() {
     let m = pr2();
@@ -234,6 +299,7 @@ fn unreachable_target_names_the_keyframe() {
                 initial: q1,
             },
         ],
+        carries: Vec::new(),
     };
     let t0 = Instant::now();
     let err = optimise_keyframes(&problem, &OptimOptions::default()).expect_err("3 m is too high");
@@ -483,6 +549,7 @@ fn carried_object_clears_a_low_wall() {
                 initial: q_place,
             },
         ],
+        carries: vec![(0, 1)],
     };
     let t0 = Instant::now();
     let kfs = optimise_keyframes(&kf_problem, &options).unwrap_or_else(|e| panic!("{e}"));
@@ -668,10 +735,24 @@ fn three_object_pick_and_place_plan() {
         world: &w,
         start: start.clone(),
         keyframes: specs,
+        carries: (0..blocks.len()).map(|i| (2 * i, 2 * i + 1)).collect(),
     };
     let t0 = Instant::now();
     let kfs = optimise_keyframes(&problem, &options).unwrap_or_else(|e| panic!("{e}"));
     let t_kf = t0.elapsed();
+    // Each block stands upright where it is let go of (picked upright, held rigidly).
+    for i in 0..blocks.len() {
+        let tilt = tilt_after_carry(
+            &m,
+            &kfs.configurations[2 * i],
+            &kfs.configurations[2 * i + 1],
+        );
+        assert!(
+            tilt <= lgp::optim::LEVEL_TOLERANCE + 1e-6,
+            "block {i} placed {:.1} degrees off upright",
+            tilt.to_degrees()
+        );
+    }
     // Phases: to pick i nothing is carried; to place i block i is, grasped as at its pick.
     let mut fk = FkState::new(&m);
     let mut phases = Vec::new();

@@ -7,8 +7,8 @@ use robots::{FkState, IkOptions, IkSolver, RobotModel};
 use super::collide::{Collider, Need, PhaseScene};
 use super::sqp::{self, Nlp, QuadCost, Rows};
 use super::{
-    KeyframeProblem, KeyframeSolution, KeyframeSpec, OptimFailure, OptimOptions, check_options,
-    check_q, trust_scale, unwrap_yaw, weights,
+    KeyframeProblem, KeyframeSolution, KeyframeSpec, LEVEL_TOLERANCE, OptimFailure, OptimOptions,
+    check_options, check_q, trust_scale, unwrap_yaw, weights,
 };
 
 /// Optimises every keyframe of `problem` jointly (see the [module docs](super)).
@@ -37,6 +37,14 @@ pub fn optimise_keyframes(
         );
     }
     let kfs = &problem.keyframes;
+    for &(pick, place) in &problem.carries {
+        if pick >= place || place >= kfs.len() {
+            return Err(OptimFailure::Invalid(format!(
+                "carry ({pick}, {place}): needs a pick keyframe before its place keyframe, of {}",
+                kfs.len()
+            )));
+        }
+    }
     if kfs.is_empty() {
         return Ok(KeyframeSolution {
             configurations: Vec::new(),
@@ -104,6 +112,20 @@ pub fn optimise_keyframes(
         errors.push(verdict.0);
         clearances.push(verdict.1);
     }
+    for &(pick, place) in &problem.carries {
+        let tilt = carried_tilt(&mut collider, &configurations[pick], &configurations[place]);
+        if tilt > LEVEL_TOLERANCE + 1e-6 {
+            return Err(OptimFailure::Keyframe {
+                keyframe: place,
+                reason: format!(
+                    "the object picked at keyframe {pick} would stand {:.1} degrees off upright \
+                     (tolerance {:.1})",
+                    tilt.to_degrees(),
+                    LEVEL_TOLERANCE.to_degrees()
+                ),
+            });
+        }
+    }
     let cost = keyframe_cost(model, &problem.start, &configurations, options);
     Ok(KeyframeSolution {
         configurations,
@@ -112,6 +134,16 @@ pub fn optimise_keyframes(
         clearances,
         iterations: result.iterations,
     })
+}
+
+/// Angle (radians) between the world's up axis and that of an object picked upright at `pick`
+/// and held rigidly to `place`.
+fn carried_tilt(collider: &mut Collider<'_>, pick: &[f64], place: &[f64]) -> f64 {
+    let model = collider.model();
+    let r_pick = collider.state_at(pick).ee_pose(model).rotation;
+    let r_place = collider.state_at(place).ee_pose(model).rotation;
+    let up = r_place * (r_pick.inverse() * Vector3::z());
+    up.z.clamp(-1.0, 1.0).acos()
 }
 
 fn check_keyframe(model: &RobotModel, kf: &KeyframeSpec, k: usize) -> Result<(), OptimFailure> {
@@ -284,6 +316,7 @@ fn keyframe_cost(
 /// The keyframe NLP: variables `[q_1; ...; q_K]`.
 struct KeyframeNlp<'a> {
     keyframes: &'a [KeyframeSpec],
+    carries: &'a [(usize, usize)],
     scenes: &'a [PhaseScene],
     model: &'a RobotModel,
     collider: Collider<'a>,
@@ -332,6 +365,7 @@ impl<'a> KeyframeNlp<'a> {
         let scale = (0..k_count).flat_map(|_| one.iter().copied()).collect();
         KeyframeNlp {
             keyframes: &problem.keyframes,
+            carries: &problem.carries,
             scenes,
             model,
             collider: Collider::new(model),
@@ -415,6 +449,33 @@ impl Nlp for KeyframeNlp<'_> {
             }
             self.collider
                 .robot_rows(scene, q, &[(col0, 1.0)], need, rows);
+        }
+        // Carried objects stand upright where they are placed: the object's up axis at the
+        // place, u = R_place R_pick^T z, keeps its two horizontal components within
+        // sin(tol) / sqrt(2). d(e . u) = (u x e) . w_place - (z x m) . w_pick with
+        // m = R_pick R_place^T e (w: the rotation steps, J_rot dq).
+        let s = (0.9 * LEVEL_TOLERANCE).sin() / 2f64.sqrt();
+        let z = Vector3::z();
+        for &(pick, place) in self.carries {
+            self.state.update(model, &x[pick * n..(pick + 1) * n]);
+            let r_pick = self.state.ee_pose(model).rotation;
+            self.state.ee_rotation_jacobian(model, &mut self.rjac);
+            let jac_pick = self.rjac.clone();
+            self.state.update(model, &x[place * n..(place + 1) * n]);
+            let r_place = self.state.ee_pose(model).rotation;
+            self.state.ee_rotation_jacobian(model, &mut self.rjac);
+            let u = r_place * (r_pick.inverse() * z);
+            for e in [Vector3::x(), Vector3::y()] {
+                let val = e.dot(&u);
+                let g_place = u.cross(&e);
+                let g_pick = -z.cross(&(r_pick * (r_place.inverse() * e)));
+                let coefs: Vec<(usize, f64)> = (0..n)
+                    .map(|c| (place * n + c, g_place.dot(&self.rjac.column(c))))
+                    .chain((0..n).map(|c| (pick * n + c, g_pick.dot(&jac_pick.column(c)))))
+                    .collect();
+                rows.push(coefs.iter().copied(), s - val);
+                rows.push(coefs.iter().map(|&(c, v)| (c, -v)), s + val);
+            }
         }
     }
 

@@ -5,7 +5,9 @@
 //!   variables are the `K` keyframe configurations; the start `q0` is fixed. Constraints: end
 //!   effector at its target (within a tolerance), an optional approach axis, joint limits, and a
 //!   signed distance of at least [`OptimOptions::margin`] between the robot and the world plus the
-//!   bodies placed during the phase that ends at the keyframe (and between robot links). Cost:
+//!   bodies placed during the phase that ends at the keyframe (and between robot links), and for
+//!   each carry (a pick keyframe and the keyframe that places the same object) the placed
+//!   object upright within [`LEVEL_TOLERANCE`], which couples the two keyframes. Cost:
 //!   weighted travel `sum_k |q_k - q_{k-1}|^2_W` (base yaw on the circle) plus a small posture term
 //!   `w_p |q_arm - q_rest|^2`.
 //! - [`optimise_path`] (level 3): the dense motion through the solved keyframes. Each phase
@@ -213,7 +215,17 @@ pub struct KeyframeProblem<'a> {
     pub start: Vec<f64>,
     /// The keyframes, in plan order.
     pub keyframes: Vec<KeyframeSpec>,
+    /// Pairs `(pick, place)` of keyframes between which the hand holds one object: at `place`
+    /// the object stands as it stood at `pick` (its up axis within [`LEVEL_TOLERANCE`] of the
+    /// world's), so that what the hand lets go of stands upright.
+    pub carries: Vec<(usize, usize)>,
 }
+
+/// How far from upright (radians) a carried object may be at the keyframe that places it
+/// ([`KeyframeProblem::carries`]): 5 degrees. Without it a top grasp's own tolerance (20
+/// degrees at the pick and again at the place) left boxes placed a median 20 degrees off
+/// upright, and a 0.2 m box tilted so reached into its neighbour on the tray.
+pub const LEVEL_TOLERANCE: f64 = 0.087_266_462_599_716_47;
 
 /// Solved keyframes.
 #[derive(Debug, Clone, PartialEq)]
