@@ -221,11 +221,14 @@ pub struct KeyframeProblem<'a> {
     pub carries: Vec<(usize, usize)>,
 }
 
-/// How far from upright (radians) a carried object may be at the keyframe that places it
-/// ([`KeyframeProblem::carries`]): 5 degrees. Without it a top grasp's own tolerance (20
-/// degrees at the pick and again at the place) left boxes placed a median 20 degrees off
-/// upright, and a 0.2 m box tilted so reached into its neighbour on the tray.
-pub const LEVEL_TOLERANCE: f64 = 0.087_266_462_599_716_47;
+/// How far from upright (radians) a carried object may stand at the keyframe that places it
+/// ([`KeyframeProblem::carries`]): 10 degrees. The keyframe NLP aims at half of it, so that a
+/// keyframe the SQP leaves a little short of its aim still passes (sorting_6 seed 4 ended at 7.6
+/// degrees against an aim of 5 and failed when 5 was also the limit). Without the constraint a
+/// top grasp's own tolerance (20 degrees at the pick and again at the place) left boxes placed a
+/// median 20 degrees off upright, and a 0.2 m box so tilted reached into its neighbour on the
+/// tray.
+pub const LEVEL_TOLERANCE: f64 = 0.174_532_925_199_432_95;
 
 /// Solved keyframes.
 #[derive(Debug, Clone, PartialEq)]
