@@ -45,6 +45,13 @@ const REJOIN_PAIRS: usize = 12;
 
 /// Two positions closer than this (metres) are the same node: a query endpoint reuses it.
 pub const SAME_NODE_DISTANCE: f64 = 1e-3;
+
+/// IK attempts for a query's endpoint (the default is 8). An endpoint the graph calls
+/// unreachable is pruned by the planner's search, so a local IK's miss loses every plan through
+/// that point: with 8 attempts, a block 1 cm from a reachable node was reported "reachable only
+/// in collision" (room seed 48, sorting_6 seed 50). Attempts stop at the first success, so only
+/// unreachable points pay for more.
+const ENDPOINT_IK_ATTEMPTS: usize = 32;
 /// How far (metres) an anchor configuration's end effector may be from its point.
 pub const ANCHOR_TOLERANCE: f64 = 0.01;
 
@@ -1052,6 +1059,7 @@ impl ReachGraph {
         }
         let options = IkOptions {
             seed_configuration: near.map(|j| self.graph[j].q.clone()),
+            attempts: ENDPOINT_IK_ATTEMPTS,
             ..IkOptions::default()
         };
         let seed = rng.random::<u64>();
