@@ -45,7 +45,16 @@ impl PhaseScene {
         let carried = match &geometry.attached {
             None => None,
             Some(a) => {
-                let shape = FreeShape::new(&a.shape)
+                // The verifier checks a convex hull as its bounding box: so does the optimiser.
+                let (shape, offset) = match &a.shape {
+                    robots::Shape::Convex { .. } => {
+                        let (c, h) = a.shape.local_aabb();
+                        let bounding = robots::Shape::Box { half_extents: h };
+                        (bounding, Isometry3::translation(c.x, c.y, c.z))
+                    }
+                    other => (other.clone(), Isometry3::identity()),
+                };
+                let shape = FreeShape::new(&shape)
                     .map_err(|m| format!("attached object '{}': {m}", a.object))?;
                 let frame_from_ee = model
                     .link_index(model.ee_link_name())
@@ -53,7 +62,7 @@ impl PhaseScene {
                     .unwrap_or_else(nalgebra::Isometry3::identity);
                 Some(Carried {
                     name: a.object.clone(),
-                    frame_from_object: frame_from_ee * a.ee_from_object,
+                    frame_from_object: frame_from_ee * a.ee_from_object * offset,
                     shape,
                 })
             }
@@ -610,5 +619,52 @@ mod tests {
                 "joint {j}: fd {fd} analytic {analytic}"
             );
         }
+    }
+
+    /// A convex-hull attachment is kept clear as its bounding box, as the verifier checks it.
+    #[test]
+    fn a_carried_hull_counts_as_its_bounding_box() {
+        let m = pr2();
+        let grasp = Isometry3::translation(0.02, 0.0, -0.01);
+        // A pyramid standing on its apex, off its frame's origin: bounding box centre
+        // (0.05, 0, 0), half 0.05; its lower box corners are not on the hull.
+        let hull = Shape::Convex {
+            points: vec![
+                nalgebra::Point3::new(0.0, -0.05, 0.05),
+                nalgebra::Point3::new(0.1, -0.05, 0.05),
+                nalgebra::Point3::new(0.0, 0.05, 0.05),
+                nalgebra::Point3::new(0.1, 0.05, 0.05),
+                nalgebra::Point3::new(0.05, 0.0, -0.05),
+            ],
+        };
+        let boxed = Shape::Box {
+            half_extents: Vector3::new(0.05, 0.05, 0.05),
+        };
+        let scene = |shape: Shape, ee_from_object: Isometry3<f64>| {
+            PhaseScene::new(
+                &table_world(),
+                &PhaseGeometry {
+                    placed: Vec::new(),
+                    attached: Some(Attachment {
+                        object: "thing".into(),
+                        shape,
+                        ee_from_object,
+                    }),
+                },
+                &m,
+            )
+            .expect("valid")
+        };
+        let q = reaching(&m);
+        let mut c = Collider::new(&m);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        c.object_clearances(&scene(hull, grasp), &q, 10.0, &mut a);
+        let centred = grasp * Isometry3::translation(0.05, 0.0, 0.0);
+        c.object_clearances(&scene(boxed, centred), &q, 10.0, &mut b);
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-9, "{a:?} vs {b:?}");
+        }
+        assert!(a.iter().any(|d| d.is_finite()), "{a:?}");
     }
 }
