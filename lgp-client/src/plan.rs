@@ -873,9 +873,6 @@ fn graph_waypoints(
     out
 }
 
-/// Things exempt from collisions in the phase that ends at action `k`: the object action `k`
-/// picks and the knob that action `k` takes or moves (the hand closes round them), and the
-/// object action `k - 1` placed or dropped and the knob it let go of (the hand opens round them).
 /// `(pick, place)` keyframe pairs of the objects the hand carries from a pick to a place or a
 /// drop ([`KeyframeProblem::carries`]).
 fn carries(actions: &[GroundAction]) -> Vec<(usize, usize)> {
@@ -898,6 +895,9 @@ fn carries(actions: &[GroundAction]) -> Vec<(usize, usize)> {
     out
 }
 
+/// Things exempt from collisions in the phase that ends at action `k`: the object action `k`
+/// picks and the knob that action `k` takes or moves (the hand closes round them), and the
+/// object action `k - 1` placed or dropped and the knob it let go of (the hand opens round them).
 fn exempt(c: &Candidate, k: usize, knob: Option<&str>) -> Vec<String> {
     let mut out = exempt_at_keyframe(c, k, knob);
     if k > 0

@@ -452,8 +452,9 @@ impl Nlp for KeyframeNlp<'_> {
         }
         // Carried objects stand upright where they are placed: the object's up axis at the
         // place, u = R_place R_pick^T z, keeps its two horizontal components within
-        // sin(tol / 2) / sqrt(2) (the aim is half the tolerance). d(e . u) = (u x e) . w_place - (z x m) . w_pick with
-        // m = R_pick R_place^T e (w: the rotation steps, J_rot dq).
+        // sin(tol / 2) / sqrt(2) (the aim is half the tolerance).
+        // d(e . u) = (u x e) . w_place - (z x m) . w_pick with m = R_pick R_place^T e
+        // (w: the rotation steps, J_rot dq).
         let s = (0.5 * LEVEL_TOLERANCE).sin() / 2f64.sqrt();
         let z = Vector3::z();
         for &(pick, place) in self.carries {

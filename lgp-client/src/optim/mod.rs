@@ -41,22 +41,23 @@
 //! differences are taken on the circle; results are wrapped into `(-pi, pi]`.
 //!
 //! # The carried object
-//! A carried object is modelled by its own shape (a box, as the verifier checks it) rigidly
-//! attached to the end effector, kept clear of every body of the phase's world (static world and
-//! placed bodies) by signed distances ([`robots::CollisionWorld::shape_proximities`], parry's
-//! contact query: penetration depth when they overlap), with the gradient `-n^T J` at the
-//! object's witness point (the analytic point Jacobian of the end-effector frame). The verifier
-//! checks the same shape; a bounding sphere could not see the object tilt (ARCHITECTURE.md,
-//! "The carried object as its shape"). The object is not checked against the robot itself. A keyframe fixes the object's
-//! position through its target, so keyframes get no carried-object constraint.
+//! A carried object is modelled by its own shape (a convex hull by its bounding box, as the
+//! verifier checks it) rigidly attached to the end effector, kept clear of every body of the
+//! phase's world (static world and placed bodies) by signed distances
+//! ([`robots::CollisionWorld::shape_proximities`], parry's contact query: penetration depth when
+//! they overlap), with the gradient `-n^T J` at the object's witness point (the analytic point
+//! Jacobian of the end-effector frame). A bounding sphere could not see the object tilt
+//! (ARCHITECTURE.md, "The carried object as its shape"). The object is not checked against the
+//! robot itself. A keyframe fixes the object's position through its target, so keyframes get no
+//! carried-object collision constraint, only the upright one of a carry.
 //!
 //! # Contact at the ends of a phase
 //! A phase's fixed ends may touch things on purpose: the carried object stands on its support at
 //! the pick and the place, and the phase after a place starts with the fingers round the object
-//! just released (which is now a placed body). Every
-//! pair closer than `margin` at a fixed end (carried object vs body, robot link vs body or link)
-//! has its requirement relaxed near that end: it ramps linearly from the pair's distance at the
-//! end to `margin` over [`OptimOptions::contact_ramp`] of the phase; elsewhere it is `margin`.
+//! just released (which is now a placed body). Every pair closer than `margin` at a fixed end
+//! (carried object vs body, robot link vs body or link) has its requirement relaxed near that
+//! end: it ramps linearly from the pair's distance at the end to `margin` over
+//! [`OptimOptions::contact_ramp`] of the phase; elsewhere it is `margin`.
 //! The keyframes themselves are taken as given (not re-checked).
 //!
 //! # Resolution of the output
