@@ -2,6 +2,8 @@
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -117,30 +119,10 @@ fn a_served_graph_is_drawn_and_repaired_by_the_queries() {
     engine.build(&mut |_| {}).unwrap();
     let nodes_before = engine.snapshot().nodes.len();
     let served = Arc::clone(&engine);
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let server = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            reach_server::service::serve(served, listener, async move {
-                let _ = stop_rx.await;
-            })
-            .await
-            .unwrap();
-        });
-    });
-    let addr = addr_rx
-        .recv_timeout(std::time::Duration::from_secs(30))
-        .unwrap();
+    let server = common::serve(served);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("graph.svg");
-    let url = format!("http://{addr}");
+    let url = server.url.clone();
     let o = lgp(&[
         "graph",
         "scenarios/pick_place.toml",
@@ -154,8 +136,7 @@ fn a_served_graph_is_drawn_and_repaired_by_the_queries() {
         out.to_str().unwrap(),
     ]);
     let nodes_after = engine.snapshot().nodes.len();
-    stop_tx.send(()).unwrap();
-    server.join().unwrap();
+    drop(server);
     assert!(
         o.status.success(),
         "stderr: {}",

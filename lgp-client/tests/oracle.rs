@@ -3,6 +3,8 @@
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
+mod common;
+
 use std::path::Path;
 use std::sync::Arc;
 
@@ -34,43 +36,11 @@ fn engine() -> Arc<Engine> {
     Arc::new(engine)
 }
 
-/// Starts the real service for its own engine on 127.0.0.1:0 in a background thread; returns
-/// its URL and a sender that stops it.
-fn serve(
-    engine: Arc<Engine>,
-) -> (
-    String,
-    tokio::sync::oneshot::Sender<()>,
-    std::thread::JoinHandle<()>,
-) {
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let handle = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            reach_server::service::serve(engine, listener, async move {
-                let _ = rx.await;
-            })
-            .await
-            .unwrap();
-        });
-    });
-    let addr = addr_rx
-        .recv_timeout(std::time::Duration::from_secs(30))
-        .unwrap();
-    (format!("http://{addr}"), tx, handle)
-}
-
 #[test]
 fn in_process_and_grpc_agree() {
     let local = InProcess::new(engine());
-    let (url, stop, handle) = serve(engine());
+    let served = common::serve(engine());
+    let url = served.url.clone();
     let remote = Grpc::connect(&url, Some(&local.signature())).unwrap();
     assert_eq!(remote.signature(), local.signature());
 
@@ -128,8 +98,7 @@ fn in_process_and_grpc_agree() {
     let e = Grpc::connect(&url, Some("0000")).unwrap_err();
     assert!(e.to_string().contains("0000"), "{e}");
     drop(remote); // close the connection so the server drains at once
-    stop.send(()).unwrap();
-    handle.join().unwrap();
+    drop(served);
     // Nobody listening: a readable error.
     let e = Grpc::connect(&url, None).unwrap_err();
     assert!(e.to_string().contains("cannot reach"), "{e}");

@@ -3,6 +3,8 @@
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
+mod common;
+
 use std::path::Path;
 use std::sync::Arc;
 
@@ -31,37 +33,15 @@ fn in_process_and_grpc_give_the_same_plan() {
     );
 
     let served = engine(&task);
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let server = std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        rt.block_on(async move {
-            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-            addr_tx.send(listener.local_addr().unwrap()).unwrap();
-            reach_server::service::serve(served, listener, async move {
-                let _ = rx.await;
-            })
-            .await
-            .unwrap();
-        });
-    });
-    let addr = addr_rx
-        .recv_timeout(std::time::Duration::from_secs(30))
-        .unwrap();
-    let remote =
-        Grpc::connect(&format!("http://{addr}"), Some(task.workspace.signature())).unwrap();
+    let server = common::serve(served);
+    let remote = Grpc::connect(&server.url, Some(task.workspace.signature())).unwrap();
     let b = plan(
         &task,
         Some(&remote as &dyn ReachOracle),
         &PlanOptions::default(),
     );
     drop(remote);
-    tx.send(()).unwrap();
-    server.join().unwrap();
+    drop(server);
 
     assert!(a.success, "{:?}", a.failure);
     assert!(b.success, "{:?}", b.failure);

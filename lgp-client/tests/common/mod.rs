@@ -1,0 +1,58 @@
+//! Shared by the integration tests that talk to a real reach-server.
+
+use std::sync::Arc;
+
+use reach_server::Engine;
+
+/// The real reach-server service for `engine`, on 127.0.0.1 (port 0) in a background thread
+/// with its own tokio runtime. Dropping it stops the service and joins the thread.
+pub(crate) struct Served {
+    /// `http://127.0.0.1:PORT`.
+    pub(crate) url: String,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// Starts the service; panics (failing the test) when it cannot bind within 30 s.
+pub(crate) fn serve(engine: Arc<Engine>) -> Served {
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
+    let thread = std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async move {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+            addr_tx.send(listener.local_addr().unwrap()).unwrap();
+            reach_server::service::serve(engine, listener, async move {
+                let _ = stopped.await;
+            })
+            .await
+            .unwrap();
+        });
+    });
+    let addr = addr_rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .unwrap();
+    Served {
+        url: format!("http://{addr}"),
+        stop: Some(stop),
+        thread: Some(thread),
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+        if let Some(thread) = self.thread.take() {
+            // A panic in the service thread fails the test, unless the test is already failing.
+            if thread.join().is_err() && !std::thread::panicking() {
+                panic!("the reach-server thread panicked");
+            }
+        }
+    }
+}
