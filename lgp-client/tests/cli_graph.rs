@@ -56,6 +56,15 @@ fn pick_place_graph_before_and_after() {
     assert!(svg.contains("queries: "));
 }
 
+/// The `error: ` lines of a run's stderr.
+fn error_lines(o: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&o.stderr)
+        .lines()
+        .filter(|l| l.starts_with("error: "))
+        .map(str::to_string)
+        .collect()
+}
+
 #[test]
 fn bad_input_is_one_error_line() {
     let dir = tempfile::tempdir().unwrap();
@@ -68,12 +77,8 @@ fn bad_input_is_one_error_line() {
         args.extend(["--out", out.to_str().unwrap()]);
         let o = lgp(&args);
         assert_eq!(o.status.code(), Some(1), "{args:?}");
-        let stderr = String::from_utf8_lossy(&o.stderr);
-        let errors: Vec<&str> = stderr
-            .lines()
-            .filter(|l| l.starts_with("error: "))
-            .collect();
-        assert_eq!(errors.len(), 1, "{args:?}: {stderr}");
+        let errors = error_lines(&o);
+        assert_eq!(errors.len(), 1, "{args:?}: {errors:?}");
         assert!(o.stdout.is_empty(), "{args:?}");
         assert!(!out.exists(), "{args:?}");
     }
@@ -176,15 +181,11 @@ fn no_server_there_is_one_error_line() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(1));
-    let stderr = String::from_utf8_lossy(&o.stderr);
-    let errors: Vec<&str> = stderr
-        .lines()
-        .filter(|l| l.starts_with("error: "))
-        .collect();
-    assert_eq!(errors.len(), 1, "{stderr}");
+    let errors = error_lines(&o);
+    assert_eq!(errors.len(), 1, "{errors:?}");
     assert!(
         errors[0].contains("cannot reach the reach-server"),
-        "{stderr}"
+        "{errors:?}"
     );
     assert!(!out.exists());
 }
