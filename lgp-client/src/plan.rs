@@ -317,10 +317,12 @@ fn geometric(
     let mut restart = None;
     let mut attempt = 0;
     loop {
-        let failure = match geometric_once(task, c, q0, oracle, options, stats, restart) {
-            Ok(done) => return Ok(shorter_stance(task, c, q0, options, stats, done, attempt)),
-            Err(f) => f,
-        };
+        let first_trial = Some(attempt as u64 + 1);
+        let failure =
+            match geometric_once(task, c, q0, oracle, options, stats, restart, first_trial) {
+                Ok(done) => return Ok(shorter_stance(task, c, q0, options, stats, done, attempt)),
+                Err(f) => f,
+            };
         let level = failure.0.level.as_str();
         let retry =
             matches!(level, "keyframes" | "path" | "verify") && attempt < options.keyframe_restarts;
@@ -350,10 +352,11 @@ fn geometric(
 /// near side of the table instead of driving round it to where the first guess stood. Tries
 /// fresh stances with straight lines only, for keyframe `p` and then for whichever keyframe
 /// the last trial failed at, up to the restarts left after `attempts`, and keeps the cheaper
-/// of the first verified one and `done`. (Sorting, 100
-/// seeds: without this rlgp's base paths were 12 % longer than the straight-line baseline's on
-/// the seeds both solved; with it, 0.4 %. The fresh stance was the cheaper in 31 of the 33
-/// comparisons that verified one.)
+/// of the first verified one and `done`. The first trial was made before the detour
+/// ([`geometric_once`]) when `done.stance_tried` says so; these continue from where it failed.
+/// (Sorting, 100 seeds: without trials rlgp's base paths were 12 % longer than the
+/// straight-line baseline's on the seeds both solved; with them, 0.4 %. The fresh stance was
+/// the cheaper in 31 of the 33 comparisons that verified one.)
 fn shorter_stance(
     task: &Task,
     c: &Candidate,
@@ -367,16 +370,14 @@ fn shorter_stance(
         return (done.trajectory, done.report);
     };
     let model = task.workspace.model();
-    // As in `geometric`, a failed trial moves the next one to the keyframe that failed.
-    let mut keyframe = p;
-    for n in attempts + 1..=STANCE_TRIALS * options.keyframe_restarts {
-        stats.restarts += 1;
-        let fresh = Restart {
-            keyframe,
-            attempt: n as u64,
-            headings: STANCE_HEADINGS,
-        };
-        let alt = match geometric_once(task, c, q0, None, options, stats, Some(fresh)) {
+    // As in `geometric`, a failed trial moves the next one to the keyframe that failed; the
+    // trial made before the detour counts as the first.
+    let (mut keyframe, first) = match done.stance_tried {
+        Some(k) => (k, attempts + 2),
+        None => (p, attempts + 1),
+    };
+    for n in first..=STANCE_TRIALS * options.keyframe_restarts {
+        let alt = match fresh_stance(task, c, q0, options, stats, keyframe, n as u64) {
             Ok(alt) => alt,
             Err(f) => {
                 tracing::info!(
@@ -406,12 +407,34 @@ fn shorter_stance(
     (done.trajectory, done.report)
 }
 
+/// One fresh-stance trial ([`shorter_stance`]): the candidate again with straight lines only,
+/// keyframe `keyframe`'s IK guess from up to [`STANCE_HEADINGS`] random headings.
+fn fresh_stance(
+    task: &Task,
+    c: &Candidate,
+    q0: &[f64],
+    options: &PlanOptions,
+    stats: &mut GeometricStats,
+    keyframe: usize,
+    attempt: u64,
+) -> Result<Solved, GeometricFailure> {
+    stats.restarts += 1;
+    let fresh = Restart {
+        keyframe,
+        attempt,
+        headings: STANCE_HEADINGS,
+    };
+    geometric_once(task, c, q0, None, options, stats, Some(fresh), None)
+}
+
 /// A verified attempt of [`geometric_once`].
 struct Solved {
     trajectory: Trajectory,
     report: VerifyReport,
     /// Phases solved from the graph's waypoints because their straight lines failed.
     detours: Vec<usize>,
+    /// When a fresh stance was tried before the detours and failed: the keyframe it failed at.
+    stance_tried: Option<usize>,
 }
 
 /// A fresh stance for one keyframe ([`geometric_once`]).
@@ -435,7 +458,11 @@ const STANCE_TRIALS: usize = 2;
 const STANCE_HEADINGS: u64 = 8;
 
 /// One attempt of [`geometric`]; a [`Restart`] of keyframe `k` seeds its IK guess from a
-/// random heading (seeded by its attempt) instead of from the previous keyframe.
+/// random heading (seeded by its attempt) instead of from the previous keyframe. With an
+/// oracle and `first_trial`, a phase whose straight line fails first gets one
+/// [`fresh_stance`] (that attempt number) for its keyframe, and the graph's detour only when
+/// the trial fails.
+#[allow(clippy::too_many_arguments)]
 fn geometric_once(
     task: &Task,
     c: &Candidate,
@@ -444,6 +471,7 @@ fn geometric_once(
     options: &PlanOptions,
     stats: &mut GeometricStats,
     restart: Option<Restart>,
+    first_trial: Option<u64>,
 ) -> Result<Solved, GeometricFailure> {
     let t_keyframes = Instant::now();
     let model = task.workspace.model();
@@ -605,7 +633,7 @@ fn geometric_once(
     });
     stats.keyframes_s += t_keyframes.elapsed().as_secs_f64();
     let mut keyframes = kf?.configurations;
-    let t_path = Instant::now();
+    let mut t_path = Instant::now();
     // Phase geometry with the true grasps (from the solved keyframes); guided motions (the
     // drawer along its rail) are solved here by IK along the rail and kept as they are.
     let mut state = FkState::new(model);
@@ -674,6 +702,32 @@ fn geometric_once(
     let all: Vec<usize> = (0..problem.phases.len()).collect();
     let mut solved = optim::optimise_phases(&problem, &options.optim, &all);
     let mut detours = Vec::new();
+    let mut stance_tried = None;
+    let stuck = solved.as_ref().ok().and_then(|results| {
+        (0..results.len()).find(|&p| results[p].is_err() && !problem.phases[p].fixed)
+    });
+    if let (Some(p), Some(n), Some(_)) = (stuck, first_trial, oracle) {
+        stats.path_s += t_path.elapsed().as_secs_f64();
+        match fresh_stance(task, c, q0, options, stats, p, n) {
+            Ok(done) => {
+                tracing::info!(
+                    phase = p,
+                    "a fresh stance for keyframe {p} made the graph's detour unneeded"
+                );
+                return Ok(done);
+            }
+            Err(f) => {
+                tracing::info!(
+                    keyframe = p,
+                    "a fresh stance failed: {} ({}); taking the graph's detour",
+                    f.0.reason,
+                    f.0.level
+                );
+                stance_tried = Some(f.0.action_index.unwrap_or(p));
+            }
+        }
+        t_path = Instant::now();
+    }
     if let (Ok(results), Some(_)) = (&mut solved, oracle) {
         for (p, r) in results.iter().enumerate() {
             if r.is_ok() || problem.phases[p].fixed {
@@ -770,6 +824,7 @@ fn geometric_once(
         trajectory: traj,
         report,
         detours,
+        stance_tried,
     })
 }
 

@@ -133,17 +133,18 @@ fn sorting_verifies_for_five_seeds_and_drives_round_when_it_must() {
 }
 
 /// Sorting seed 25: block_green lies 0.7 m in from the table's near edge and 0.33 m from its
-/// south edge. The first IK guess stands east of the table, the straight line there runs
-/// through it, and the graph's way round gives a 9.5 m plan. A fresh stance at the south edge,
-/// tried against that detour, gives about 5.6 m.
+/// south edge. The first IK guess stands east of the table and the straight line there runs
+/// through it; the graph's way round gives a 9.5 m plan. One fresh stance, tried before the
+/// graph is asked, stands at the south edge and gives about 5.6 m, so no detour is solved.
 #[test]
-fn a_graph_detour_loses_to_a_shorter_fresh_stance() {
+fn a_fresh_stance_is_tried_before_the_graphs_detour() {
     let plans = plan_seeds("sorting", &[25]);
     assert_verified("sorting", &plans);
     let p = &plans[0].1;
-    assert!(
-        p.metrics.waypoint_queries > 0,
-        "the graph was asked for a detour"
+    assert!(p.metrics.restarts > 0, "no fresh stance was tried");
+    assert_eq!(
+        p.metrics.waypoint_queries, 0,
+        "the graph was asked for a detour the fresh stance made unneeded"
     );
     assert!(
         p.metrics.path_length_m < 7.0,
