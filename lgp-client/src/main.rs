@@ -321,7 +321,8 @@ fn ik(args: &IkArgs) -> anyhow::Result<()> {
 /// thread, since a [`Grpc`] oracle holds its own runtime).
 #[derive(Debug)]
 enum ReachSource {
-    InProcess(Arc<Engine>),
+    /// The engine, and what opening it did (e.g. `400 nodes, 3627 edges, built in 35 ms`).
+    InProcess(Arc<Engine>, String),
     Server {
         url: String,
         signature: String,
@@ -353,21 +354,28 @@ impl ReachSource {
         let engine = Engine::open(Arc::clone(ws), store)?;
         let built = std::time::Instant::now();
         let report = engine.build(&mut |_| {})?;
-        if report.samples > 0 {
-            eprintln!(
-                "reachability graph: {} nodes, {} edges, built in {:.0} ms",
+        let opened = if report.samples > 0 {
+            let what = format!(
+                "{} nodes, {} edges, built in {:.0} ms",
                 report.nodes,
                 report.edges,
                 built.elapsed().as_secs_f64() * 1e3
             );
-        }
-        Ok(ReachSource::InProcess(Arc::new(engine)))
+            eprintln!("reachability graph: {what}");
+            what
+        } else {
+            format!(
+                "{} nodes, {} edges, loaded from the library",
+                report.nodes, report.edges
+            )
+        };
+        Ok(ReachSource::InProcess(Arc::new(engine), opened))
     }
 
     /// An oracle for one thread.
     fn oracle(&self) -> Result<Box<dyn ReachOracle + Send>, OracleError> {
         match self {
-            ReachSource::InProcess(engine) => Ok(Box::new(InProcess::new(Arc::clone(engine)))),
+            ReachSource::InProcess(engine, _) => Ok(Box::new(InProcess::new(Arc::clone(engine)))),
             ReachSource::Server {
                 url,
                 signature,
@@ -526,8 +534,13 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     let reachability = match (&source, &a.server, &a.db) {
         (None, _, _) => "not used (baseline only)".to_string(),
         (Some(_), Some(url), _) => format!("reach-server at {url}"),
-        (Some(_), None, Some(db)) => format!("in-process, library in {}", db.display()),
-        (Some(_), None, None) => "in-process, in memory".to_string(),
+        (Some(ReachSource::InProcess(_, opened)), None, Some(db)) => {
+            format!("in-process, library in {} ({opened})", db.display())
+        }
+        (Some(ReachSource::InProcess(_, opened)), None, None) => {
+            format!("in-process, in memory ({opened})")
+        }
+        (Some(_), None, _) => "in-process".to_string(),
     };
     let config = BenchConfig {
         scenario: a.scenario.clone(),
@@ -579,7 +592,7 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     for (_, bar) in &bars {
         bar.finish();
     }
-    if let Some(ReachSource::InProcess(engine)) = &source {
+    if let Some(ReachSource::InProcess(engine, _)) = &source {
         // Keep the repairs of this bench with its library when there is a --db.
         engine.flush()?;
     }
@@ -652,7 +665,7 @@ fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
         }
     };
     let (before, after) = match &source {
-        ReachSource::InProcess(engine) => {
+        ReachSource::InProcess(engine, _) => {
             let before = engine.snapshot();
             for (from, to) in &targets {
                 count(

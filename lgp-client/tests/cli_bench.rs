@@ -145,6 +145,15 @@ fn pick_place_bench_writes_rows_summary_and_plot() {
     assert!(summary.contains("scenarios/pick_place.toml"), "{summary}");
     assert!(summary.contains("nproc "), "{summary}");
     assert!(summary.contains("--runs 2"), "{summary}");
+    // The graph the runs shared, and what building it took.
+    let graph = summary
+        .lines()
+        .find(|l| l.starts_with("- reachability graph: in-process, in memory ("))
+        .unwrap_or_else(|| panic!("no graph line: {summary}"));
+    assert!(
+        graph.contains(" nodes, ") && graph.contains(" edges, built in "),
+        "{graph}"
+    );
     assert!(summary.contains("| rlgp | 2 |") && summary.contains("| baseline | 2 |"));
     // The same table is printed.
     assert!(
