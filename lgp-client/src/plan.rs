@@ -407,8 +407,9 @@ fn shorter_stance(
     (done.trajectory, done.report)
 }
 
-/// One fresh-stance trial ([`shorter_stance`]): the candidate again with straight lines only,
-/// keyframe `keyframe`'s IK guess from up to [`STANCE_HEADINGS`] random headings.
+/// One fresh-stance trial, before a graph detour ([`geometric_once`]) or against one
+/// ([`shorter_stance`]): the candidate again with straight lines only, keyframe `keyframe`'s IK
+/// guess from up to [`STANCE_HEADINGS`] random headings.
 fn fresh_stance(
     task: &Task,
     c: &Candidate,
