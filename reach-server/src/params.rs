@@ -27,12 +27,9 @@ pub struct GraphParams {
     pub k_step: usize,
     /// Eq. 3 weight of the Cartesian distance (default 1.0, per metre).
     pub w_x: f64,
-    /// Eq. 3 weight of the configuration distance (default 0, per rad or m). Each node's
-    /// configuration is its own IK solution, so neighbours' configurations differ by more than
-    /// the robot would move between them; with 0.5 this noise chose longer action orders
-    /// (ARCHITECTURE.md, "Eq. 3 weights").
+    /// Eq. 3 weight of the configuration distance (default 0.5, per rad or m).
     pub w_q: f64,
-    /// Eq. 3 weight of the nodes' IK costs (default 0; see `w_q`).
+    /// Eq. 3 weight of the nodes' IK costs (default 1.0).
     pub w_c: f64,
     /// Largest change of any arm joint between interpolated states when checking an edge,
     /// radians or metres for prismatic joints (default 0.01).
@@ -79,8 +76,8 @@ impl Default for GraphParams {
             k_max: 21,
             k_step: 5,
             w_x: 1.0,
-            w_q: 0.0,
-            w_c: 0.0,
+            w_q: 0.5,
+            w_c: 1.0,
             max_joint_step: 0.01,
             max_base_step: 0.005,
             min_edge_steps: 4,

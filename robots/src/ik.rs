@@ -16,7 +16,7 @@
 //!   When the target is reached but the robot collides, a few repair steps push the colliding
 //!   witness points apart along their normals while holding the target (signed-distance rows).
 //! - The returned cost is `c = |f_kin(q) - x0|^2 + w_rest * |q_arm - q_rest|^2`: residual plus a
-//!   posture-comfort term, so the graph's `w_c` term of Eq. 3 (when set) prefers relaxed nodes.
+//!   posture-comfort term, so the graph's `w_c` term of Eq. 3 prefers relaxed nodes.
 //! - Optionally an end-effector axis can be aligned with a world direction (a grasp approach).
 //!
 //! Failures say why: out of reach by how much and which joints sat at a limit, or in collision
