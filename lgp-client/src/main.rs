@@ -531,16 +531,15 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let reachability = match (&source, &a.server, &a.db) {
-        (None, _, _) => "not used (baseline only)".to_string(),
-        (Some(_), Some(url), _) => format!("reach-server at {url}"),
-        (Some(ReachSource::InProcess(_, opened)), None, Some(db)) => {
+    let reachability = match (&source, &a.db) {
+        (None, _) => "not used (baseline only)".to_string(),
+        (Some(ReachSource::Server { url, .. }), _) => format!("reach-server at {url}"),
+        (Some(ReachSource::InProcess(_, opened)), Some(db)) => {
             format!("in-process, library in {} ({opened})", db.display())
         }
-        (Some(ReachSource::InProcess(_, opened)), None, None) => {
+        (Some(ReachSource::InProcess(_, opened)), None) => {
             format!("in-process, in memory ({opened})")
         }
-        (Some(_), None, _) => "in-process".to_string(),
     };
     let config = BenchConfig {
         scenario: a.scenario.clone(),
