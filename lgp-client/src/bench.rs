@@ -535,6 +535,173 @@ pub fn summarise(rows: &[Row], modes: &[Mode]) -> Vec<ModeSummary> {
         .collect()
 }
 
+/// Two paths closer in length than this (metres) count as equally long in [`Paired`].
+pub const EQUAL_PATH_M: f64 = 1e-3;
+
+/// Resamples of the bootstrap interval in [`Paired`] (seeded, so a summary is repeatable).
+const BOOTSTRAP_RESAMPLES: usize = 2000;
+
+/// One mode against another seed by seed: the runs of a seed in both modes were planned for the
+/// same task, so their difference says more than two means over different sets of seeds.
+/// Lengths are compared on the seeds both modes verified, which selects the seeds the weaker
+/// mode could solve: a mode that fails where the other succeeds is not charged for it here
+/// (the success rates say that).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Paired {
+    /// The mode compared (`rlgp`).
+    pub mode: String,
+    /// The mode it is compared against (`baseline`).
+    pub against: String,
+    /// Seeds both verified.
+    pub both: usize,
+    /// Seeds only `mode` verified.
+    pub only_mode: usize,
+    /// Seeds only `against` verified.
+    pub only_against: usize,
+    /// Of the seeds both verified, those where `mode`'s base path is shorter by more than
+    /// [`EQUAL_PATH_M`] ...
+    pub shorter: usize,
+    /// ... within it ...
+    pub equal: usize,
+    /// ... and longer by more than it.
+    pub longer: usize,
+    /// `mode`'s base path length minus `against`'s, per seed both verified, metres.
+    pub path_difference_m: Option<Spread>,
+    /// 95 % percentile-bootstrap interval of the mean of `path_difference_m`.
+    pub mean_interval_m: Option<(f64, f64)>,
+    /// Median over the seeds both verified of `mode`'s planning time over `against`'s.
+    pub time_ratio_median: Option<f64>,
+}
+
+/// `mode` against `against`, seed by seed (see [`Paired`]); `None` when either has no runs.
+pub fn paired(rows: &[Row], mode: Mode, against: Mode) -> Option<Paired> {
+    let runs = |m: Mode| -> std::collections::BTreeMap<u64, &Row> {
+        rows.iter()
+            .filter(|r| r.mode == m.as_str())
+            .map(|r| (r.seed, r))
+            .collect()
+    };
+    let (a, b) = (runs(mode), runs(against));
+    if a.is_empty() || b.is_empty() {
+        return None;
+    }
+    let verified = |m: &std::collections::BTreeMap<u64, &Row>, seed: &u64| {
+        m.get(seed).is_some_and(|r| r.success)
+    };
+    let mut diffs = Vec::new();
+    let mut ratios = Vec::new();
+    let (mut only_mode, mut only_against) = (0, 0);
+    let seeds: std::collections::BTreeSet<u64> = a.keys().chain(b.keys()).copied().collect();
+    for seed in &seeds {
+        match (verified(&a, seed), verified(&b, seed)) {
+            (true, true) => {
+                let (ra, rb) = (a[seed], b[seed]);
+                diffs.push(ra.path_length_m - rb.path_length_m);
+                if let (Some(ta), Some(tb)) = (ra.planning_time_s, rb.planning_time_s)
+                    && tb > 0.0
+                {
+                    ratios.push(ta / tb);
+                }
+            }
+            (true, false) => only_mode += 1,
+            (false, true) => only_against += 1,
+            (false, false) => {}
+        }
+    }
+    ratios.sort_by(f64::total_cmp);
+    Some(Paired {
+        mode: mode.as_str().to_string(),
+        against: against.as_str().to_string(),
+        both: diffs.len(),
+        only_mode,
+        only_against,
+        shorter: diffs.iter().filter(|d| **d < -EQUAL_PATH_M).count(),
+        equal: diffs.iter().filter(|d| d.abs() <= EQUAL_PATH_M).count(),
+        longer: diffs.iter().filter(|d| **d > EQUAL_PATH_M).count(),
+        path_difference_m: spread(&diffs),
+        mean_interval_m: bootstrap_mean_interval(&diffs),
+        time_ratio_median: percentile(&ratios, 0.5),
+    })
+}
+
+/// 95 % percentile-bootstrap interval of the mean of `values` ([`BOOTSTRAP_RESAMPLES`]
+/// resamples from a fixed seed); `None` for no values.
+pub fn bootstrap_mean_interval(values: &[f64]) -> Option<(f64, f64)> {
+    use rand::rngs::SmallRng;
+    use rand::{RngExt, SeedableRng};
+    if values.is_empty() {
+        return None;
+    }
+    let n = values.len();
+    let mut rng = SmallRng::seed_from_u64(0x5eed);
+    let mut means: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
+        .map(|_| (0..n).map(|_| values[rng.random_range(0..n)]).sum::<f64>() / n as f64)
+        .collect();
+    means.sort_by(f64::total_cmp);
+    Some((percentile(&means, 0.025)?, percentile(&means, 0.975)?))
+}
+
+/// [`Paired`] in one line (what `lgp bench` prints).
+pub fn paired_line(p: &Paired) -> String {
+    let Some(d) = p.path_difference_m.as_ref() else {
+        return format!(
+            "{} against {}: no seed verified in both modes ({} only {}, {} only {})",
+            p.mode, p.against, p.only_mode, p.mode, p.only_against, p.against
+        );
+    };
+    let interval = p.mean_interval_m.map_or_else(String::new, |(lo, hi)| {
+        format!(" (95 % interval {lo:+.3} to {hi:+.3})")
+    });
+    format!(
+        "{} against {}, seed by seed on the {} both verified: base path shorter on {}, equal on \
+         {}, longer on {}; difference median {:+.3} m, mean {:+.3} m{interval}; time ratio \
+         median {}",
+        p.mode,
+        p.against,
+        p.both,
+        p.shorter,
+        p.equal,
+        p.longer,
+        d.median,
+        d.mean,
+        or_dash(p.time_ratio_median, 2)
+    )
+}
+
+/// [`Paired`] as a markdown table with a line on how to read it.
+pub fn paired_markdown(p: &Paired) -> String {
+    let d = p.path_difference_m.as_ref();
+    let interval = p.mean_interval_m.map_or_else(
+        || "-".to_string(),
+        |(lo, hi)| format!("{lo:+.3} to {hi:+.3}"),
+    );
+    let signed = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |x| format!("{x:+.3}"));
+    format!(
+        "| {m} against {a} | seeds both verified | only {m} | only {a} | shorter / equal / \
+         longer | path difference median (m) | mean (m) | mean, 95 % interval (m) | time \
+         ratio median |\n\
+         |---|---:|---:|---:|---:|---:|---:|---:|---:|\n\
+         | seed by seed | {both} | {om} | {oa} | {s} / {e} / {l} | {med} | {mean} | {interval} \
+         | {ratio} |\n\n\
+         Each seed's {m} run minus its {a} run, on the seeds both verified (equal: within \
+         {eq} mm). The interval is a percentile bootstrap of the mean difference; when it \
+         holds 0, the means do not differ beyond chance. The time ratio is {m}'s planning \
+         time over {a}'s, per seed.\n",
+        m = p.mode,
+        a = p.against,
+        both = p.both,
+        om = p.only_mode,
+        oa = p.only_against,
+        s = p.shorter,
+        e = p.equal,
+        l = p.longer,
+        med = signed(d.map(|d| d.median)),
+        mean = signed(d.map(|d| d.mean)),
+        ratio = or_dash(p.time_ratio_median, 2),
+        eq = EQUAL_PATH_M * 1000.0,
+    )
+}
+
 fn or_dash(v: Option<f64>, decimals: usize) -> String {
     v.map_or_else(|| "-".to_string(), |x| format!("{x:.decimals$}"))
 }
@@ -591,7 +758,11 @@ pub struct SummaryContext {
 }
 
 /// `summary.md`: the scenario, date, machine, command line, the table and how to read it.
-pub fn summary_markdown(ctx: &SummaryContext, summaries: &[ModeSummary]) -> String {
+pub fn summary_markdown(
+    ctx: &SummaryContext,
+    summaries: &[ModeSummary],
+    paired: Option<&Paired>,
+) -> String {
     let seeds = &ctx.seeds;
     let mut out = format!("# lgp bench: {}\n\n", ctx.scenario);
     out.push_str(&format!(
@@ -633,7 +804,15 @@ pub fn summary_markdown(ctx: &SummaryContext, summaries: &[ModeSummary]) -> Stri
              the cores",
         );
     }
-    out.push_str(".\n\nPer-run figures: `runs.csv` / `runs.json`; picture: `bench.svg`.\n");
+    out.push_str(".\n");
+    if let Some(p) = paired {
+        out.push_str(&format!(
+            "\n## {} against {}, seed by seed\n\n",
+            p.mode, p.against
+        ));
+        out.push_str(&paired_markdown(p));
+    }
+    out.push_str("\nPer-run figures: `runs.csv` / `runs.json`; picture: `bench.svg`.\n");
     out
 }
 
@@ -908,6 +1087,7 @@ pub fn write_outputs(
     dir: &Path,
     rows: &[Row],
     summaries: &[ModeSummary],
+    paired: Option<&Paired>,
     ctx: &SummaryContext,
 ) -> Result<Written, BenchError> {
     let fail = |path: &Path, message: String| BenchError::Write {
@@ -935,7 +1115,10 @@ pub fn write_outputs(
             })
             .map_err(|e| e.to_string()),
     )?;
-    write(&written.summary, Ok(summary_markdown(ctx, summaries)))?;
+    write(
+        &written.summary,
+        Ok(summary_markdown(ctx, summaries, paired)),
+    )?;
     let title = format!(
         "{}: {} runs per mode (seeds {}..={})",
         ctx.scenario,
@@ -1165,12 +1348,101 @@ mod tests {
             command: "lgp bench --scenario scenarios/x.toml --runs 2 --out o".to_string(),
             cwd: "/repo".to_string(),
         };
-        let md = summary_markdown(&ctx, &s);
+        let md = summary_markdown(&ctx, &s, None);
         assert!(md.contains("seeds 1..=2, jobs 2"), "{md}");
+        assert!(!md.contains("seed by seed"), "{md}");
+        let p = paired(&rows, Mode::Rlgp, Mode::Baseline).unwrap();
+        let md = summary_markdown(&ctx, &s, Some(&p));
+        assert!(
+            md.contains("## rlgp against baseline, seed by seed"),
+            "{md}"
+        );
+        assert!(md.contains(&paired_markdown(&p)), "{md}");
         assert!(md.contains("nproc 2"));
         assert!(md.contains("`lgp bench --scenario scenarios/x.toml --runs 2 --out o`"));
         assert!(md.contains("order in which the threads repaired"));
         assert!(md.contains(&summary_table(&s)));
+    }
+
+    #[test]
+    fn modes_are_compared_seed_by_seed() {
+        let rows = vec![
+            row(Mode::Rlgp, 1, true, 1.0, 1.0),
+            row(Mode::Baseline, 1, true, 2.0, 1.5),
+            // Within a millimetre: equal.
+            row(Mode::Rlgp, 2, true, 3.0, 2.0),
+            row(Mode::Baseline, 2, true, 1.0, 2.0005),
+            row(Mode::Rlgp, 3, true, 1.0, 3.0),
+            row(Mode::Baseline, 3, true, 4.0, 2.0),
+            // Verified by one mode only: counted, not compared.
+            row(Mode::Rlgp, 4, true, 1.0, 9.0),
+            row(Mode::Baseline, 4, false, 1.0, 0.1),
+            row(Mode::Rlgp, 5, false, 1.0, 0.1),
+            row(Mode::Baseline, 5, true, 1.0, 9.0),
+            row(Mode::Rlgp, 6, false, 1.0, 0.1),
+            row(Mode::Baseline, 6, false, 1.0, 0.1),
+        ];
+        let p = paired(&rows, Mode::Rlgp, Mode::Baseline).unwrap();
+        assert_eq!((p.mode.as_str(), p.against.as_str()), ("rlgp", "baseline"));
+        assert_eq!((p.both, p.only_mode, p.only_against), (3, 1, 1));
+        assert_eq!((p.shorter, p.equal, p.longer), (1, 1, 1));
+        let d = p.path_difference_m.unwrap();
+        assert_eq!(d.n, 3);
+        assert!(close(d.median, -0.0005), "{d:?}");
+        assert!(close(d.mean, (-0.5 - 0.0005 + 1.0) / 3.0), "{d:?}");
+        let (lo, hi) = p.mean_interval_m.unwrap();
+        assert!(lo <= d.mean && d.mean <= hi, "{lo} {hi}");
+        assert!(lo >= d.min && hi <= d.max && lo < hi, "{lo} {hi}");
+        // Time ratios 0.5, 3 and 0.25: median 0.5.
+        assert!(close(p.time_ratio_median.unwrap(), 0.5));
+        // The other way round, every sign turns.
+        let q = paired(&rows, Mode::Baseline, Mode::Rlgp).unwrap();
+        assert_eq!((q.shorter, q.equal, q.longer), (1, 1, 1));
+        assert!(close(q.path_difference_m.unwrap().mean, -d.mean));
+        let line = paired_line(&p);
+        assert!(
+            line.contains(
+                "on the 3 both verified: base path shorter on 1, equal on 1, longer on 1"
+            ),
+            "{line}"
+        );
+        let md = paired_markdown(&p);
+        assert!(
+            md.contains("| seed by seed | 3 | 1 | 1 | 1 / 1 / 1 | -0.001 | +0.166 |"),
+            "{md}"
+        );
+        // A mode without runs has nothing to compare.
+        let only: Vec<Row> = rows.iter().filter(|r| r.mode == "rlgp").cloned().collect();
+        assert_eq!(paired(&only, Mode::Rlgp, Mode::Baseline), None);
+        // No seed verified in both: counts but no difference.
+        let apart = vec![
+            row(Mode::Rlgp, 1, true, 1.0, 1.0),
+            row(Mode::Baseline, 1, false, 1.0, 0.0),
+        ];
+        let p = paired(&apart, Mode::Rlgp, Mode::Baseline).unwrap();
+        assert_eq!(
+            (p.both, p.only_mode, p.path_difference_m, p.mean_interval_m),
+            (0, 1, None, None)
+        );
+        assert!(
+            paired_line(&p).contains("no seed verified in both modes"),
+            "{}",
+            paired_line(&p)
+        );
+    }
+
+    #[test]
+    fn bootstrap_interval_is_repeatable_and_narrows() {
+        assert_eq!(bootstrap_mean_interval(&[]), None);
+        assert_eq!(bootstrap_mean_interval(&[0.25; 7]), Some((0.25, 0.25)));
+        let v: Vec<f64> = (0..40).map(|i| f64::from(i % 5) - 2.0).collect();
+        let a = bootstrap_mean_interval(&v).unwrap();
+        assert_eq!(Some(a), bootstrap_mean_interval(&v));
+        // Mean 0, standard error about 0.22: the interval holds 0 and is about +-0.44 wide.
+        assert!(a.0 < 0.0 && a.1 > 0.0 && a.0 > -0.7 && a.1 < 0.7, "{a:?}");
+        let many: Vec<f64> = v.iter().cycle().take(400).copied().collect();
+        let b = bootstrap_mean_interval(&many).unwrap();
+        assert!(b.1 - b.0 < 0.5 * (a.1 - a.0), "{a:?} {b:?}");
     }
 
     #[test]

@@ -597,6 +597,10 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     }
 
     let summaries = bench::summarise(&rows, &modes);
+    let paired = match modes[..] {
+        [mode, against] => bench::paired(&rows, mode, against),
+        _ => None,
+    };
     let args: Vec<String> = std::env::args().collect();
     let ctx = bench::SummaryContext {
         scenario_file: a.scenario.display().to_string(),
@@ -617,12 +621,15 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
             .map(|d| d.display().to_string())
             .unwrap_or_else(|_| ".".to_string()),
     };
-    let written = bench::write_outputs(&a.out, &rows, &summaries, &ctx)?;
+    let written = bench::write_outputs(&a.out, &rows, &summaries, paired.as_ref(), &ctx)?;
     print!("{}", bench::summary_table(&summaries));
     println!(
         "planning time over all runs (failed ones included); path length and steps over \
          successful runs"
     );
+    if let Some(p) = &paired {
+        println!("{}", bench::paired_line(p));
+    }
     println!(
         "wrote {}, {}, {} and {}",
         written.csv.display(),

@@ -161,6 +161,47 @@ fn pick_place_bench_writes_rows_summary_and_plot() {
         "{stdout}"
     );
 
+    // Seed by seed: the counts agree with the rows.
+    let verified = |mode: &str, seed: &str| {
+        rows.iter()
+            .find(|r| r["mode"] == mode && r["seed"] == seed)
+            .map(|r| (r["success"] == "true").then(|| r["path_length_m"].parse::<f64>().unwrap()))
+            .unwrap()
+    };
+    let (mut both, mut only_rlgp, mut only_baseline) = (0, 0, 0);
+    let (mut shorter, mut equal, mut longer) = (0, 0, 0);
+    for seed in ["1", "2"] {
+        match (verified("rlgp", seed), verified("baseline", seed)) {
+            (Some(a), Some(b)) => {
+                both += 1;
+                let d = a - b;
+                if d < -1e-3 {
+                    shorter += 1;
+                } else if d > 1e-3 {
+                    longer += 1;
+                } else {
+                    equal += 1;
+                }
+            }
+            (Some(_), None) => only_rlgp += 1,
+            (None, Some(_)) => only_baseline += 1,
+            (None, None) => {}
+        }
+    }
+    assert!(
+        summary.contains("## rlgp against baseline, seed by seed"),
+        "{summary}"
+    );
+    let row = format!(
+        "| seed by seed | {both} | {only_rlgp} | {only_baseline} | {shorter} / {equal} / {longer} |"
+    );
+    assert!(summary.contains(&row), "{row} not in {summary}");
+    let line = format!(
+        "rlgp against baseline, seed by seed on the {both} both verified: base path shorter on \
+         {shorter}, equal on {equal}, longer on {longer}"
+    );
+    assert!(stdout.contains(&line), "{line} not in {stdout}");
+
     let svg = std::fs::read_to_string(out.join("bench.svg")).unwrap();
     assert!(svg.starts_with("<svg") || svg.starts_with("<?xml"));
     assert!(svg.trim_end().ends_with("</svg>"));
@@ -228,6 +269,8 @@ fn a_seed_without_a_task_is_a_failed_run() {
         summary.contains("| baseline | 2 | 0.0 % (0/2) | - |"),
         "{summary}"
     );
+    // One mode: nothing to compare seed by seed.
+    assert!(!summary.contains("seed by seed"), "{summary}");
     assert!(out.join("bench.svg").exists());
 }
 
