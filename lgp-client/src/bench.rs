@@ -12,7 +12,9 @@
 //! Statistics: planning time over all runs of a mode (failed ones included, runs whose task
 //! could not be generated left out, since they never reached the planner), path length and
 //! steps over its successful runs. Percentiles interpolate linearly between closest ranks (the
-//! default of numpy and R's type 7).
+//! default of numpy and R's type 7). With two modes, the runs are also paired by seed
+//! ([`Paired`]): per-seed path differences on the seeds both verified, with a bootstrap
+//! interval of their mean, and the median time ratio.
 
 use std::ops::Range;
 use std::panic::{AssertUnwindSafe, catch_unwind};
