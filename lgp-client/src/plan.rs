@@ -57,6 +57,71 @@ impl Default for PlanOptions {
     }
 }
 
+/// The grasp-axis constraint of action `a`'s keyframe, when the task has one: the task's
+/// approach, or into the drawer at a knob action (within at most [`KNOB_TOLERANCE`]).
+fn grasp_alignment(
+    task: &Task,
+    drawer: Option<&robots::scene::Drawer>,
+    a: &GroundAction,
+) -> Option<AxisAlignment> {
+    let (axis, tolerance) = task.grasp?;
+    let world_axis = if is_knob_action(&a.name) {
+        // The knob is taken with the grasp axis pointing into the drawer.
+        nalgebra::Unit::new_normalize(-drawer?.axis.into_inner())
+    } else {
+        task.approach
+    };
+    Some(AxisAlignment {
+        ee_axis: nalgebra::Unit::new_normalize(axis),
+        world_axis,
+        tolerance: if is_knob_action(&a.name) {
+            tolerance.min(KNOB_TOLERANCE)
+        } else {
+            tolerance
+        },
+    })
+}
+
+/// How far the base drives (xy, metres, straight from stance to stance) through the stances of
+/// candidate `c`'s keyframes as the planner first guesses them: IK seeded by the previous
+/// keyframe from `q0` on, and where that fails, the fresh stances of its restarts; infinite when
+/// a keyframe has none. The planner ranks near-ties in graph cost by it
+/// ([`crate::search::TIE_RELATIVE`]): a few IK solves per keyframe, against the graph's costs,
+/// which do not see where the robot must stand.
+pub fn stance_travel(task: &Task, c: &Candidate, q0: &[f64], options: &PlanOptions) -> f64 {
+    let model = task.workspace.model();
+    let drawer = drawer::scene_drawer(&task.scene);
+    let mut solver = IkSolver::new(model, task.workspace.world());
+    let mut prev = q0.to_vec();
+    let mut travel = 0.0;
+    for (k, (t, a)) in c.targets.iter().zip(&c.actions).enumerate() {
+        let mut opts = IkOptions {
+            seed_configuration: Some(prev.clone()),
+            alignment: grasp_alignment(task, drawer, a),
+            min_clearance: options.optim.margin,
+            ..IkOptions::default()
+        };
+        // As the planner would: the guess seeded by the previous keyframe, else the fresh
+        // stances of its restarts.
+        let mut found = solver.solve(t, &opts, k as u64).ok();
+        opts.seed_configuration = None;
+        for attempt in 1..=options.keyframe_restarts as u64 {
+            if found.is_some() {
+                break;
+            }
+            found = solver
+                .solve(t, &opts, (k as u64) ^ attempt.wrapping_mul(0x9e37_79b9))
+                .ok();
+        }
+        let Some(s) = found else {
+            return f64::INFINITY;
+        };
+        travel += (s.q[0] - prev[0]).hypot(s.q[1] - prev[1]);
+        prev = s.q;
+    }
+    travel
+}
+
 /// One action of a plan.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PlanAction {
@@ -189,7 +254,13 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     let mut search_s = 0.0;
     while tried < options.max_candidates {
         let t_search = Instant::now();
-        let next = search.next_candidate();
+        // rlgp: near-ties in graph cost go by how far their first stances drive the base;
+        // the baseline keeps the paper's plain distance order.
+        let next = if options.mode == Mode::Rlgp {
+            search.next_candidate_ranked(&mut |c| stance_travel(task, c, &q0, options))
+        } else {
+            search.next_candidate()
+        };
         search_s += t_search.elapsed().as_secs_f64();
         let candidate = match next {
             Ok(Some(c)) => c,
@@ -493,24 +564,7 @@ fn geometric_once(
     let ee0 = state0.ee_position(model);
     let drawer = drawer::scene_drawer(&task.scene);
     let knob_name = drawer.map(|d| d.knob.name.clone());
-    let alignment = |a: &GroundAction| -> Option<AxisAlignment> {
-        let (axis, tolerance) = task.grasp?;
-        let world_axis = if is_knob_action(&a.name) {
-            // The knob is taken with the grasp axis pointing into the drawer.
-            nalgebra::Unit::new_normalize(-drawer?.axis.into_inner())
-        } else {
-            task.approach
-        };
-        Some(AxisAlignment {
-            ee_axis: nalgebra::Unit::new_normalize(axis),
-            world_axis,
-            tolerance: if is_knob_action(&a.name) {
-                tolerance.min(KNOB_TOLERANCE)
-            } else {
-                tolerance
-            },
-        })
-    };
+    let alignment = |a: &GroundAction| grasp_alignment(task, drawer, a);
     // Initial guesses: IK (with the grasp axis) seeded by the previous guess, so consecutive
     // keyframes stand on the same side of a table unless the target demands otherwise. (Seeding
     // from the graph's configuration at the target was tried: the graph's endpoint solutions

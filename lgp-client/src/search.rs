@@ -12,6 +12,9 @@
 //!
 //! Nodes come out cheapest first; every node that satisfies the goal is a candidate for the
 //! geometric levels, in order, so an infeasible candidate is followed by the next cheapest one.
+//! [`Search::next_candidate_ranked`] treats candidates whose costs lie within [`TIE_RELATIVE`]
+//! of the cheapest left as near-ties and returns them in the order of a ranking the caller
+//! gives (the planner's: how far the base drives between the candidate's first stances).
 //!
 //! Geometric meaning of the actions: `pick(o, s)` targets the object's centre; `place(o, s)`
 //! targets a free slot on `s` (a grid over the surface, see `slot_position`; the
@@ -24,7 +27,7 @@
 //! `drop(o)` a point over the open drawer's interior (the object then rests on its bottom).
 
 use std::cmp::Ordering;
-use std::collections::{BinaryHeap, HashSet};
+use std::collections::{BinaryHeap, HashSet, VecDeque};
 
 use nalgebra::{Point3, Vector3};
 use robots::scene::NamedThing;
@@ -88,6 +91,18 @@ const NO_PATH_FACTOR: f64 = 3.0;
 /// ... plus this.
 const NO_PATH_OFFSET: f64 = 2.0;
 
+/// Candidates whose costs exceed the cheapest left by at most this fraction of it are
+/// near-ties for [`Search::next_candidate_ranked`]. Within a few per cent the graph's costs do
+/// not rank orders by what they drive: its library answers both directions of a pair with one
+/// cost, so two orders that visit the same places differ only in their first and last legs
+/// (tables_with_walls seed 17: 39.346 against 39.347, driven 16.7 and 13.5 m), and at table-top
+/// scale the configuration term of Eq. 3 is noise (a 0.4 m leg costs 3 to 8.4). Measured with
+/// the planner's ranking in ARCHITECTURE.md ("Near-ties"): 2 % against 0.1-20 %.
+pub const TIE_RELATIVE: f64 = 0.02;
+
+/// At most this many near-ties are ranked together.
+const TIE_GROUP_MAX: usize = 16;
+
 /// Why the search stopped without a candidate.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -145,7 +160,8 @@ impl Ord for Queued {
     }
 }
 
-/// The search, resumable: [`Search::next_candidate`] returns candidates cheapest first.
+/// The search, resumable: [`Search::next_candidate`] returns candidates cheapest first,
+/// [`Search::next_candidate_ranked`] near-ties in the caller's order.
 #[derive(Debug)]
 pub struct Search<'a> {
     task: &'a Task,
@@ -163,6 +179,8 @@ pub struct Search<'a> {
     pub pruned_reasons: Vec<String>,
     /// Counters.
     pub stats: SearchStats,
+    /// Near-ties found and ranked, not yet returned.
+    ranked: VecDeque<Candidate>,
 }
 
 impl<'a> Search<'a> {
@@ -221,16 +239,69 @@ impl<'a> Search<'a> {
             max_expansions,
             pruned_reasons: Vec::new(),
             stats: SearchStats::default(),
+            ranked: VecDeque::new(),
         })
     }
 
     /// The next cheapest goal-reaching sequence, or `None` when the search space (or the
-    /// expansion budget) is exhausted.
+    /// expansion budget) is exhausted. (Near-ties already ranked by
+    /// [`Search::next_candidate_ranked`] come first.)
     ///
     /// # Errors
     /// [`SearchError`] when the oracle fails as a whole or a target cannot be computed.
     pub fn next_candidate(&mut self) -> Result<Option<Candidate>, SearchError> {
-        while let Some(Queued(node)) = self.open.pop() {
+        if let Some(c) = self.ranked.pop_front() {
+            return Ok(Some(c));
+        }
+        self.cheapest_within(f64::INFINITY)
+    }
+
+    /// The next goal-reaching sequence among the near-ties of the cheapest left: every
+    /// candidate costing at most [`TIE_RELATIVE`] more than it (up to 16) is found, and they
+    /// come out in the order of `rank` (least first; equal ranks cheapest first), one per call.
+    /// `rank` is only called when there are two or more. `None` when the search space (or the
+    /// expansion budget) is exhausted.
+    ///
+    /// # Errors
+    /// [`SearchError`] when the oracle fails as a whole or a target cannot be computed.
+    pub fn next_candidate_ranked(
+        &mut self,
+        rank: &mut dyn FnMut(&Candidate) -> f64,
+    ) -> Result<Option<Candidate>, SearchError> {
+        if let Some(c) = self.ranked.pop_front() {
+            return Ok(Some(c));
+        }
+        let Some(first) = self.cheapest_within(f64::INFINITY)? else {
+            return Ok(None);
+        };
+        let limit = first.cost + TIE_RELATIVE * first.cost.abs();
+        let mut group = vec![first];
+        while group.len() < TIE_GROUP_MAX {
+            match self.cheapest_within(limit)? {
+                Some(c) => group.push(c),
+                None => break,
+            }
+        }
+        if group.len() > 1 {
+            let mut keyed: Vec<(f64, Candidate)> =
+                group.into_iter().map(|c| (rank(&c), c)).collect();
+            // Stable: equal ranks keep their cost order.
+            keyed.sort_by(|a, b| a.0.total_cmp(&b.0));
+            self.ranked.extend(keyed.into_iter().map(|(_, c)| c));
+        } else {
+            self.ranked.extend(group);
+        }
+        Ok(self.ranked.pop_front())
+    }
+
+    /// The cheapest goal-reaching sequence left if it costs at most `limit`; `None` once every
+    /// queued node costs more (they stay queued) or the search space (or the expansion budget)
+    /// is exhausted.
+    fn cheapest_within(&mut self, limit: f64) -> Result<Option<Candidate>, SearchError> {
+        while self.open.peek().is_some_and(|q| q.0.cost <= limit) {
+            let Some(Queued(node)) = self.open.pop() else {
+                break;
+            };
             if self
                 .task
                 .goals

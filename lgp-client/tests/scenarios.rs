@@ -235,6 +235,86 @@ fn three_objects_planned_cost_is_within_three_percent_of_the_best_order_on_avera
     );
 }
 
+/// Ranked search: candidates whose graph costs lie within `TIE_RELATIVE` of the cheapest come
+/// out least base travel between their first stances first (`stance_travel`, the planner's
+/// ranking), and none comes before one cheaper beyond that window. On on_tray (three blocks
+/// onto one tray) several orders cost nearly the same, so some candidate must come out ahead of
+/// a cheaper one; the plain search keeps cost order.
+#[test]
+fn near_ties_in_graph_cost_come_out_least_stance_travel_first() {
+    use lgp::plan::{stance_travel, start_configuration};
+    use lgp::search::{Mode, Search, TIE_RELATIVE};
+    use robots::FkState;
+
+    let first = Task::load(&scenario("on_tray"), 1).unwrap();
+    let engine = Engine::open(Arc::clone(&first.workspace), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    let oracle = InProcess::new(Arc::new(engine));
+    let options = PlanOptions::default();
+    let mut ahead_of_cheaper = 0;
+    for seed in 1..=3 {
+        let task = Task::load(&scenario("on_tray"), seed).unwrap();
+        let model = task.workspace.model();
+        let q0 = start_configuration(&task);
+        let mut state = FkState::new(model);
+        state.update(model, &q0);
+        let search = |ranked: bool| {
+            let mut s = Search::new(
+                &task,
+                Mode::Rlgp,
+                Some(&oracle as &dyn ReachOracle),
+                state.ee_position(model),
+                100_000,
+            )
+            .unwrap();
+            let mut travel = |c: &lgp::search::Candidate| stance_travel(&task, c, &q0, &options);
+            (0..6)
+                .map_while(|_| {
+                    if ranked {
+                        s.next_candidate_ranked(&mut travel).unwrap()
+                    } else {
+                        s.next_candidate().unwrap()
+                    }
+                })
+                .collect::<Vec<_>>()
+        };
+        let plain = search(false);
+        assert!(
+            plain.windows(2).all(|w| w[0].cost <= w[1].cost),
+            "seed {seed}: the plain search left cost order"
+        );
+        let candidates = search(true);
+        assert!(
+            candidates.len() >= 2,
+            "seed {seed}: {} candidates",
+            candidates.len()
+        );
+        for (i, a) in candidates.iter().enumerate() {
+            for b in &candidates[i + 1..] {
+                assert!(
+                    a.cost <= b.cost * (1.0 + TIE_RELATIVE) + 1e-9,
+                    "seed {seed}: cost {} came out before {}",
+                    a.cost,
+                    b.cost
+                );
+                if b.cost < a.cost {
+                    let ta = stance_travel(&task, a, &q0, &options);
+                    let tb = stance_travel(&task, b, &q0, &options);
+                    assert!(
+                        ta <= tb,
+                        "seed {seed}: a near-tie driving {ta:.3} m came out before one of {tb:.3} m"
+                    );
+                    ahead_of_cheaper += 1;
+                }
+            }
+        }
+    }
+    assert!(
+        ahead_of_cheaper > 0,
+        "no near-tie was reordered by its stance travel on on_tray seeds 1-3"
+    );
+}
+
 fn order_of(p: &Plan) -> Vec<String> {
     p.actions
         .iter()
