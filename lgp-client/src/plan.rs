@@ -161,7 +161,8 @@ pub struct Metrics {
     pub waypoint_queries: usize,
     /// Phases solved from the straight line between their keyframes.
     pub straight_phases: usize,
-    /// Time in the symbolic search (including its reachability questions), seconds.
+    /// Time in the symbolic search (including its reachability questions and, in rlgp mode,
+    /// the ranking of near-ties by [`stance_travel`]), seconds.
     pub search_s: f64,
     /// Time in keyframe optimisation (with its initial IK), seconds.
     pub keyframes_s: f64,
