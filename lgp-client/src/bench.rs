@@ -541,7 +541,7 @@ pub fn summarise(rows: &[Row], modes: &[Mode]) -> Vec<ModeSummary> {
 pub const EQUAL_PATH_M: f64 = 1e-3;
 
 /// Resamples of the bootstrap interval in [`Paired`] (seeded, so a summary is repeatable).
-const BOOTSTRAP_RESAMPLES: usize = 2000;
+pub const BOOTSTRAP_RESAMPLES: usize = 2000;
 
 /// One mode against another seed by seed: the runs of a seed in both modes were planned for the
 /// same task, so their difference says more than two means over different sets of seeds.
