@@ -153,6 +153,21 @@ fn a_fresh_stance_is_tried_before_the_graphs_detour() {
     );
 }
 
+/// An rlgp search of `task` over `oracle`'s graph from the robot's start.
+fn rlgp_search<'a>(task: &'a Task, oracle: &'a InProcess) -> lgp::search::Search<'a> {
+    let model = task.workspace.model();
+    let mut state = robots::FkState::new(model);
+    state.update(model, &lgp::plan::start_configuration(task));
+    lgp::search::Search::new(
+        task,
+        lgp::search::Mode::Rlgp,
+        Some(oracle as &dyn ReachOracle),
+        state.ee_position(model),
+        100_000,
+    )
+    .unwrap()
+}
+
 /// The object order of a candidate: the objects in the order they are picked.
 fn order(actions: &[lgp::pddl::GroundAction]) -> Vec<String> {
     actions
@@ -166,9 +181,7 @@ fn order(actions: &[lgp::pddl::GroundAction]) -> Vec<String> {
 /// objects, each realised in full (keyframes, path, verifier), with the worst order's ratio.
 fn planned_over_best_order(seed: u64) -> (f64, f64) {
     use lgp::optim::path_cost;
-    use lgp::plan::{realise, start_configuration};
-    use lgp::search::{Mode, Search};
-    use robots::FkState;
+    use lgp::plan::realise;
 
     let task = Task::load(&scenario("pick_place"), seed).unwrap();
     assert_eq!(task.problem.goal.positive.len(), 3);
@@ -180,17 +193,7 @@ fn planned_over_best_order(seed: u64) -> (f64, f64) {
     assert!(planned.success, "seed {seed}: {:?}", planned.failure);
     let model = task.workspace.model();
     let planned_cost = path_cost(model, planned.trajectory.as_ref().unwrap(), &options.optim);
-    let q0 = start_configuration(&task);
-    let mut state = FkState::new(model);
-    state.update(model, &q0);
-    let mut search = Search::new(
-        &task,
-        Mode::Rlgp,
-        Some(&oracle as &dyn ReachOracle),
-        state.ee_position(model),
-        100_000,
-    )
-    .unwrap();
+    let mut search = rlgp_search(&task, &oracle);
     let mut seen: Vec<Vec<String>> = Vec::new();
     let mut costs = Vec::new();
     while seen.len() < 6 {
@@ -243,8 +246,7 @@ fn three_objects_planned_cost_is_within_three_percent_of_the_best_order_on_avera
 #[test]
 fn near_ties_in_graph_cost_come_out_least_stance_travel_first() {
     use lgp::plan::{stance_travel, start_configuration};
-    use lgp::search::{Mode, Search, TIE_RELATIVE};
-    use robots::FkState;
+    use lgp::search::TIE_RELATIVE;
 
     let first = Task::load(&scenario("on_tray"), 1).unwrap();
     let engine = Engine::open(Arc::clone(&first.workspace), Arc::new(MemoryStore::new())).unwrap();
@@ -254,19 +256,9 @@ fn near_ties_in_graph_cost_come_out_least_stance_travel_first() {
     let mut ahead_of_cheaper = 0;
     for seed in 1..=3 {
         let task = Task::load(&scenario("on_tray"), seed).unwrap();
-        let model = task.workspace.model();
         let q0 = start_configuration(&task);
-        let mut state = FkState::new(model);
-        state.update(model, &q0);
         let search = |ranked: bool| {
-            let mut s = Search::new(
-                &task,
-                Mode::Rlgp,
-                Some(&oracle as &dyn ReachOracle),
-                state.ee_position(model),
-                100_000,
-            )
-            .unwrap();
+            let mut s = rlgp_search(&task, &oracle);
             let mut travel = |c: &lgp::search::Candidate| stance_travel(&task, c, &q0, &options);
             (0..6)
                 .map_while(|_| {
