@@ -153,6 +153,13 @@ pub struct WorldBody {
     aabb: Aabb,
 }
 
+impl WorldBody {
+    /// The body's world bounding box: (`mins`, `maxs`).
+    pub fn aabb(&self) -> (Point3<f64>, Point3<f64>) {
+        (to_point(self.aabb.mins), to_point(self.aabb.maxs))
+    }
+}
+
 /// The static world a robot is checked against: a list of named bodies with precomputed AABBs.
 #[derive(Debug, Clone, Default)]
 pub struct CollisionWorld {
@@ -385,6 +392,20 @@ impl FkState {
             self.geoms.valid = true;
         }
         &self.geoms
+    }
+}
+
+impl FkState {
+    /// The world bounding box (`mins`, `maxs`) of every collision geometry at the state's
+    /// configuration, with the index of its link ([`RobotModel::links`]).
+    pub fn geometry_aabbs(&mut self, model: &RobotModel) -> Vec<(usize, Point3<f64>, Point3<f64>)> {
+        let cache = self.geometry(model);
+        model
+            .geometries
+            .iter()
+            .zip(&cache.aabbs)
+            .map(|(g, a)| (g.link, to_point(a.mins), to_point(a.maxs)))
+            .collect()
     }
 }
 
