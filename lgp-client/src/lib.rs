@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod drawer;
+pub mod drive;
 pub mod graph_svg;
 pub mod optim;
 pub mod oracle;

@@ -9,6 +9,7 @@ use robots::{FkState, IkOptions, IkSolver};
 use serde::Serialize;
 
 use crate::drawer;
+use crate::drive::{self, DriveMap};
 use crate::optim::{self, KeyframeProblem, KeyframeSpec, OptimOptions, PathPhase, PathProblem};
 use crate::oracle::ReachOracle;
 use crate::pddl::GroundAction;
@@ -82,13 +83,20 @@ fn grasp_alignment(
     })
 }
 
-/// How far the base drives (xy, metres, straight from stance to stance) through the stances of
-/// candidate `c`'s keyframes as the planner first guesses them: IK seeded by the previous
-/// keyframe from `q0` on, and where that fails, the fresh stances of its restarts; infinite when
-/// a keyframe has none. The planner ranks near-ties in graph cost by it
-/// ([`crate::search::TIE_RELATIVE`]): a few IK solves per keyframe, against the graph's costs,
-/// which do not see where the robot must stand.
-pub fn stance_travel(task: &Task, c: &Candidate, q0: &[f64], options: &PlanOptions) -> f64 {
+/// How far the base drives (xy, metres, round the static world as `map` sees it:
+/// [`DriveMap::distance`]) through the stances of candidate `c`'s keyframes as the planner first
+/// guesses them: IK seeded by the previous keyframe from `q0` on, and where that fails, the
+/// fresh stances of its restarts; infinite when a keyframe has none. The planner ranks
+/// near-ties in graph cost by it ([`crate::search::TIE_RELATIVE`]): a few IK solves per
+/// keyframe, against the graph's costs, which do not see where the robot must stand. `map` is
+/// [`drive::task_map`] of `task`.
+pub fn stance_travel(
+    task: &Task,
+    c: &Candidate,
+    q0: &[f64],
+    options: &PlanOptions,
+    map: &DriveMap,
+) -> f64 {
     let model = task.workspace.model();
     let drawer = drawer::scene_drawer(&task.scene);
     let mut solver = IkSolver::new(model, task.workspace.world());
@@ -116,7 +124,7 @@ pub fn stance_travel(task: &Task, c: &Candidate, q0: &[f64], options: &PlanOptio
         let Some(s) = found else {
             return f64::INFINITY;
         };
-        travel += (s.q[0] - prev[0]).hypot(s.q[1] - prev[1]);
+        travel += map.distance((prev[0], prev[1]), (s.q[0], s.q[1]));
         prev = s.q;
     }
     travel
@@ -253,12 +261,15 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     let mut best: Option<(f64, Vec<PlanAction>, Trajectory, VerifyReport)> = None;
     let mut geo = GeometricStats::default();
     let mut search_s = 0.0;
+    // Built on first use (rlgp only).
+    let map = std::cell::OnceCell::new();
+    let map = || map.get_or_init(|| drive::task_map(task));
     while tried < options.max_candidates {
         let t_search = Instant::now();
         // rlgp: near-ties in graph cost go by how far their first stances drive the base;
         // the baseline keeps the paper's plain distance order.
         let next = if options.mode == Mode::Rlgp {
-            search.next_candidate_ranked(&mut |c| stance_travel(task, c, &q0, options))
+            search.next_candidate_ranked(&mut |c| stance_travel(task, c, &q0, options, map()))
         } else {
             search.next_candidate()
         };
@@ -300,6 +311,16 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                 args: a.args.clone(),
             })
             .collect();
+        tracing::debug!(
+            candidate = tried,
+            cost = candidate.cost,
+            "realising {}",
+            actions
+                .iter()
+                .map(|a| format!("({} {})", a.name, a.args.join(" ")))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
         match geometric(task, &candidate, &q0, oracle, options, &mut geo) {
             Ok((traj, report)) => {
                 let cost = optim::path_cost(model, &traj, &options.optim);

@@ -541,6 +541,25 @@ fn footprint(shape: &Shape, pose: &Isometry3<f64>) -> Footprint {
     }
 }
 
+/// The footprint of `shape` at `pose` as a convex polygon, counter-clockwise (a circle as a
+/// 32-gon round it).
+pub(crate) fn footprint_polygon(shape: &Shape, pose: &Isometry3<f64>) -> Vec<(f64, f64)> {
+    match footprint(shape, pose) {
+        Footprint::Rect { cx, cy, w, h, yaw } => rect_corners(cx, cy, w, h, yaw),
+        Footprint::Circle { cx, cy, r } => {
+            // Circumscribed, so no point of the circle lies outside.
+            let r = r / (std::f64::consts::PI / 32.0).cos();
+            (0..32)
+                .map(|i| {
+                    let a = i as f64 * std::f64::consts::TAU / 32.0;
+                    (cx + r * a.cos(), cy + r * a.sin())
+                })
+                .collect()
+        }
+        Footprint::Polygon(p) => p,
+    }
+}
+
 /// Andrew's monotone chain; drops non-finite points.
 fn convex_hull(mut pts: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     pts.retain(|p| p.0.is_finite() && p.1.is_finite());

@@ -257,9 +257,11 @@ fn near_ties_in_graph_cost_come_out_least_stance_travel_first() {
     for seed in 1..=3 {
         let task = Task::load(&scenario("on_tray"), seed).unwrap();
         let q0 = start_configuration(&task);
+        let map = lgp::drive::task_map(&task);
         let search = |ranked: bool| {
             let mut s = rlgp_search(&task, &oracle);
-            let mut travel = |c: &lgp::search::Candidate| stance_travel(&task, c, &q0, &options);
+            let mut travel =
+                |c: &lgp::search::Candidate| stance_travel(&task, c, &q0, &options, &map);
             (0..6)
                 .map_while(|_| {
                     if ranked {
@@ -290,8 +292,8 @@ fn near_ties_in_graph_cost_come_out_least_stance_travel_first() {
                     b.cost
                 );
                 if b.cost < a.cost {
-                    let ta = stance_travel(&task, a, &q0, &options);
-                    let tb = stance_travel(&task, b, &q0, &options);
+                    let ta = stance_travel(&task, a, &q0, &options, &map);
+                    let tb = stance_travel(&task, b, &q0, &options, &map);
                     assert!(
                         ta <= tb,
                         "seed {seed}: a near-tie driving {ta:.3} m came out before one of {tb:.3} m"
