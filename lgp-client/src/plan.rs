@@ -261,6 +261,12 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     let mut best: Option<(f64, Vec<PlanAction>, Trajectory, VerifyReport)> = None;
     let mut geo = GeometricStats::default();
     let mut search_s = 0.0;
+    // rlgp, set once the first verified plan drives a graph detour: the next candidate is
+    // realised as the baseline would (straight lines, restarts, no graph), and the cheaper of
+    // the two in path cost is the plan. The detour was solved for the first order's stances;
+    // in walled worlds the next order often needs none (ARCHITECTURE.md, "After a detour, the
+    // next order").
+    let mut after_detour = false;
     // Built on first use (rlgp only).
     let map = std::cell::OnceCell::new();
     let map = || map.get_or_init(|| drive::task_map(task));
@@ -321,8 +327,9 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                 .collect::<Vec<_>>()
                 .join(" ")
         );
-        match geometric(task, &candidate, &q0, oracle, options, &mut geo) {
-            Ok((traj, report)) => {
+        let realise_with = if after_detour { None } else { oracle };
+        match geometric(task, &candidate, &q0, realise_with, options, &mut geo) {
+            Ok((traj, report, detour)) => {
                 let cost = optim::path_cost(model, &traj, &options.optim);
                 let better = best.as_ref().is_none_or(|(c, ..)| cost < *c);
                 tracing::info!(candidate = tried, cost, better, "candidate verified");
@@ -330,9 +337,19 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     best = Some((cost, actions, traj, report));
                 }
                 let within = options.anytime.is_some_and(|budget| t0.elapsed() < budget);
-                if !within {
-                    break;
+                if within {
+                    continue;
                 }
+                if detour && !after_detour && options.anytime.is_none() {
+                    after_detour = true;
+                    tracing::info!(
+                        candidate = tried,
+                        "the plan drives a graph detour; trying the next action order with \
+                         straight lines"
+                    );
+                    continue;
+                }
+                break;
             }
             Err(boxed) => {
                 let (failure, traj, report) = *boxed;
@@ -347,6 +364,9 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     out.failure = Some(failure);
                     out.trajectory = traj;
                     out.report = report;
+                }
+                if after_detour {
+                    break;
                 }
                 if options
                     .anytime
@@ -398,7 +418,8 @@ type GeometricFailure = Box<(Failure, Option<Trajectory>, Option<VerifyReport>)>
 /// or the path fail at action `f`, or the verifier rejects phase `f`, the candidate is retried up to
 /// [`PlanOptions::keyframe_restarts`] times with a fresh stance for keyframe `f`: its IK guess
 /// starts from a random heading round the target instead of from the previous keyframe (a
-/// local optimiser that starts beside the wrong table edge stays there).
+/// local optimiser that starts beside the wrong table edge stays there). With the solution,
+/// whether it drives a graph detour ([`shorter_stance`] found no fresh stance cheaper).
 fn geometric(
     task: &Task,
     c: &Candidate,
@@ -406,7 +427,7 @@ fn geometric(
     oracle: Option<&dyn ReachOracle>,
     options: &PlanOptions,
     stats: &mut GeometricStats,
-) -> Result<(Trajectory, VerifyReport), GeometricFailure> {
+) -> Result<(Trajectory, VerifyReport, bool), GeometricFailure> {
     let mut restart = None;
     let mut attempt = 0;
     loop {
@@ -445,7 +466,8 @@ fn geometric(
 /// near side of the table instead of driving round it to where the first guess stood. Tries
 /// fresh stances with straight lines only, for keyframe `p` and then for whichever keyframe
 /// the last trial failed at, up to the restarts left after `attempts`, and keeps the cheaper
-/// of the first verified one and `done`. The first trial was made before the detour
+/// of the first verified one and `done`, with whether that is `done` (a detour is driven). The
+/// first trial was made before the detour
 /// ([`geometric_once`]) when `done.stance_tried` says so; these continue from where it failed.
 /// (Sorting, 100 seeds: without trials rlgp's base paths were 12 % longer than the
 /// straight-line baseline's on the seeds both solved; with them, 0.4 %. The fresh stance was
@@ -458,9 +480,9 @@ fn shorter_stance(
     stats: &mut GeometricStats,
     done: Solved,
     attempts: usize,
-) -> (Trajectory, VerifyReport) {
+) -> (Trajectory, VerifyReport, bool) {
     let Some(&p) = done.detours.first() else {
-        return (done.trajectory, done.report);
+        return (done.trajectory, done.report, false);
     };
     let model = task.workspace.model();
     // As in `geometric`, a failed trial moves the next one to the keyframe that failed; the
@@ -493,11 +515,11 @@ fn shorter_stance(
             "compared the graph's detour with a fresh stance"
         );
         if alt_cost < cost {
-            return (alt.trajectory, alt.report);
+            return (alt.trajectory, alt.report, false);
         }
         break;
     }
-    (done.trajectory, done.report)
+    (done.trajectory, done.report, true)
 }
 
 /// One fresh-stance trial, before a graph detour ([`geometric_once`]) or against one
@@ -925,7 +947,7 @@ pub fn realise(
     };
     let mut stats = GeometricStats::default();
     geometric(task, candidate, &q0, oracle, options, &mut stats)
-        .map(|(traj, _)| traj)
+        .map(|(traj, ..)| traj)
         .map_err(|b| b.0)
 }
 

@@ -153,6 +153,52 @@ fn a_fresh_stance_is_tried_before_the_graphs_detour() {
     );
 }
 
+/// tables_with_walls seed 9 (its own graph): the first action order verifies only by driving a
+/// graph detour round the wall, about 16 m. The plan then tries the next order as the baseline
+/// would, from straight lines; it verifies, drives about 8.6 m and costs less, so it is the plan.
+#[test]
+fn after_a_detour_the_next_order_is_tried_from_straight_lines() {
+    use lgp::plan::{realise, stance_travel, start_configuration};
+
+    let task = Task::load(&scenario("tables_with_walls"), 9).unwrap();
+    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    let oracle = InProcess::new(Arc::new(engine));
+    let options = PlanOptions::default();
+    // The first candidate on the fresh graph, realised alone (before the plan repairs the graph).
+    let q0 = start_configuration(&task);
+    let map = lgp::drive::task_map(&task);
+    let first = rlgp_search(&task, &oracle)
+        .next_candidate_ranked(&mut |c| stance_travel(&task, c, &q0, &options, &map))
+        .unwrap()
+        .expect("a candidate");
+    let detour = realise(&task, &first, Some(&oracle as &dyn ReachOracle), &options)
+        .expect("the first order verifies with its detour");
+
+    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    let oracle = InProcess::new(Arc::new(engine));
+    let p = plan(&task, Some(&oracle as &dyn ReachOracle), &options);
+    assert!(p.success, "{:?}", p.failure);
+    assert_eq!(p.metrics.candidates_tried, 2, "{:?}", p.metrics);
+    assert_ne!(
+        order_of(&p),
+        order(&first.actions),
+        "the first order was kept"
+    );
+    let model = task.workspace.model();
+    assert!(
+        p.metrics.cost < lgp::optim::path_cost(model, &detour, &options.optim),
+        "the next order is the plan only when it is cheaper"
+    );
+    assert!(
+        p.metrics.path_length_m + 2.0 < detour.base_path_length(),
+        "base path {:.2} m against the detour's {:.2} m",
+        p.metrics.path_length_m,
+        detour.base_path_length()
+    );
+}
+
 /// An rlgp search of `task` over `oracle`'s graph from the robot's start.
 fn rlgp_search<'a>(task: &'a Task, oracle: &'a InProcess) -> lgp::search::Search<'a> {
     let model = task.workspace.model();
