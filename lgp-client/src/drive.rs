@@ -362,24 +362,24 @@ impl Ord for Open {
     }
 }
 
-/// Distance from `p` to the convex polygon `poly` (0 inside; a single point or segment works
-/// too).
+/// Distance from `p` to the convex polygon `poly`, in either winding (0 inside; a single point
+/// or segment works too).
 fn polygon_distance(poly: &[(f64, f64)], p: (f64, f64)) -> f64 {
     let n = poly.len();
     if n == 1 {
         return (p.0 - poly[0].0).hypot(p.1 - poly[0].1);
     }
-    let mut inside = n >= 3;
+    // Inside: on the same side of every edge.
+    let (mut left, mut right) = (n >= 3, n >= 3);
     let mut best = f64::INFINITY;
     for k in 0..n {
         let a = poly[k];
         let b = poly[(k + 1) % n];
         let (ex, ey) = (b.0 - a.0, b.1 - a.1);
         let (px, py) = (p.0 - a.0, p.1 - a.1);
-        // Counter-clockwise outline: inside is to the left of every edge.
-        if ex * py - ey * px < 0.0 {
-            inside = false;
-        }
+        let side = ex * py - ey * px;
+        left &= side >= 0.0;
+        right &= side <= 0.0;
         let len2 = ex * ex + ey * ey;
         let t = if len2 > 0.0 {
             ((px * ex + py * ey) / len2).clamp(0.0, 1.0)
@@ -388,7 +388,7 @@ fn polygon_distance(poly: &[(f64, f64)], p: (f64, f64)) -> f64 {
         };
         best = best.min((px - t * ex).hypot(py - t * ey));
     }
-    if inside { 0.0 } else { best }
+    if left || right { 0.0 } else { best }
 }
 
 /// The map a task's planner uses: its static world, its robot's body at the start posture,
@@ -431,6 +431,20 @@ mod tests {
             z1: 0.3,
             reach,
         }]
+    }
+
+    #[test]
+    fn polygon_distance_in_either_winding() {
+        let ccw = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (0.0, 2.0)];
+        let cw: Vec<(f64, f64)> = ccw.iter().rev().copied().collect();
+        for poly in [&ccw[..], &cw[..]] {
+            assert_eq!(polygon_distance(poly, (1.0, 1.0)), 0.0, "{poly:?}");
+            assert!((polygon_distance(poly, (3.0, 1.0)) - 1.0).abs() < 1e-12);
+            assert!((polygon_distance(poly, (3.0, 3.0)) - 2f64.sqrt()).abs() < 1e-12);
+        }
+        // A segment and a point.
+        assert!((polygon_distance(&[(0.0, 0.0), (2.0, 0.0)], (1.0, 0.5)) - 0.5).abs() < 1e-12);
+        assert!((polygon_distance(&[(1.0, 1.0)], (1.0, 2.0)) - 1.0).abs() < 1e-12);
     }
 
     #[test]
