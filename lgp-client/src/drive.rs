@@ -347,7 +347,7 @@ struct Open {
 
 impl PartialEq for Open {
     fn eq(&self, other: &Self) -> bool {
-        self.f == other.f
+        self.cmp(other) == Ordering::Equal
     }
 }
 impl Eq for Open {}

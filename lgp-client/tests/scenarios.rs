@@ -17,13 +17,18 @@ fn scenario(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../scenarios/{name}.toml"))
 }
 
+/// A freshly built in-process graph of `task`'s workspace (in memory).
+fn fresh_graph(task: &Task) -> InProcess {
+    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    InProcess::new(Arc::new(engine))
+}
+
 /// Plans seeds `seeds` of `name` with one in-process graph (built once, shared by the seeds as
 /// a server's would be).
 fn plan_seeds(name: &str, seeds: &[u64]) -> Vec<(Task, Plan)> {
     let first = Task::load(&scenario(name), seeds[0]).unwrap();
-    let engine = Engine::open(Arc::clone(&first.workspace), Arc::new(MemoryStore::new())).unwrap();
-    engine.build(&mut |_| {}).unwrap();
-    let oracle = InProcess::new(Arc::new(engine));
+    let oracle = fresh_graph(&first);
     seeds
         .iter()
         .map(|&seed| {
@@ -161,9 +166,7 @@ fn after_a_detour_the_next_order_is_tried_from_straight_lines() {
     use lgp::plan::{realise, stance_travel, start_configuration};
 
     let task = Task::load(&scenario("tables_with_walls"), 9).unwrap();
-    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
-    engine.build(&mut |_| {}).unwrap();
-    let oracle = InProcess::new(Arc::new(engine));
+    let oracle = fresh_graph(&task);
     let options = PlanOptions::default();
     // The first candidate on the fresh graph, realised alone (before the plan repairs the graph).
     let q0 = start_configuration(&task);
@@ -175,9 +178,7 @@ fn after_a_detour_the_next_order_is_tried_from_straight_lines() {
     let detour = realise(&task, &first, Some(&oracle as &dyn ReachOracle), &options)
         .expect("the first order verifies with its detour");
 
-    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
-    engine.build(&mut |_| {}).unwrap();
-    let oracle = InProcess::new(Arc::new(engine));
+    let oracle = fresh_graph(&task);
     let p = plan(&task, Some(&oracle as &dyn ReachOracle), &options);
     assert!(p.success, "{:?}", p.failure);
     assert_eq!(p.metrics.candidates_tried, 2, "{:?}", p.metrics);
@@ -231,9 +232,7 @@ fn planned_over_best_order(seed: u64) -> (f64, f64) {
 
     let task = Task::load(&scenario("pick_place"), seed).unwrap();
     assert_eq!(task.problem.goal.positive.len(), 3);
-    let engine = Engine::open(Arc::clone(&task.workspace), Arc::new(MemoryStore::new())).unwrap();
-    engine.build(&mut |_| {}).unwrap();
-    let oracle = InProcess::new(Arc::new(engine));
+    let oracle = fresh_graph(&task);
     let options = PlanOptions::default();
     let planned = plan(&task, Some(&oracle as &dyn ReachOracle), &options);
     assert!(planned.success, "seed {seed}: {:?}", planned.failure);
@@ -295,9 +294,7 @@ fn near_ties_in_graph_cost_come_out_least_stance_travel_first() {
     use lgp::search::TIE_RELATIVE;
 
     let first = Task::load(&scenario("on_tray"), 1).unwrap();
-    let engine = Engine::open(Arc::clone(&first.workspace), Arc::new(MemoryStore::new())).unwrap();
-    engine.build(&mut |_| {}).unwrap();
-    let oracle = InProcess::new(Arc::new(engine));
+    let oracle = fresh_graph(&first);
     let options = PlanOptions::default();
     let mut ahead_of_cheaper = 0;
     for seed in 1..=3 {
