@@ -252,7 +252,7 @@ impl Row {
             failure_level: p
                 .failure
                 .as_ref()
-                .map(|f| f.level.clone())
+                .map(|f| f.level.to_string())
                 .unwrap_or_default(),
             failure_reason: p
                 .failure

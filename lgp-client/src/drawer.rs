@@ -10,14 +10,14 @@
 //! first drawer of the scene; a scene has at most one cabinet with a drawer that these actions
 //! mean.
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Point3, Vector3};
 use robots::Shape;
 use robots::scene::{Drawer, Scene};
 
 use crate::trajectory::PlacedBody;
 
-/// Thickness of the drawer's bottom and walls in the planner's model, metres.
-pub const WALL: f64 = 0.015;
+/// Thickness of the drawer's bottom and walls (the scene's [`robots::scene::DRAWER_WALL`]).
+pub const WALL: f64 = robots::scene::DRAWER_WALL;
 
 /// Height above the drawer's rim at which a dropped object is released (its bottom), metres.
 pub const DROP_HEIGHT: f64 = 0.03;
@@ -38,52 +38,17 @@ pub fn knob(drawer: &Drawer, opening: f64) -> Point3<f64> {
     Point3::from(drawer.world_from_knob(opening).translation.vector)
 }
 
-/// The drawer at `opening` as placed bodies: bottom, four walls (named `<drawer> bottom`,
-/// `<drawer> front wall` ... in the drawer frame's +x/-x/+y/-y order) and the knob.
+/// The drawer at `opening` as placed bodies: its open box ([`Drawer::parts`]) and, with
+/// `with_knob`, the knob.
 pub fn parts(drawer: &Drawer, opening: f64, with_knob: bool) -> Vec<PlacedBody> {
-    let pose = drawer.world_from_drawer(opening);
-    let h = 0.5 * drawer.size;
-    let t = 0.5 * WALL;
-    let boxed = |name: &str, half: Vector3<f64>, at: Vector3<f64>| PlacedBody {
-        name: format!("{} {name}", drawer.name),
-        shape: Shape::Box { half_extents: half },
-        world_from_body: pose * Isometry3::from_parts(Translation3::from(at), Default::default()),
+    let placed = |b: robots::scene::StaticBody| PlacedBody {
+        name: b.name,
+        shape: b.shape,
+        world_from_body: b.world_from_body,
     };
-    let mut out = vec![
-        boxed(
-            "bottom",
-            Vector3::new(h.x, h.y, t),
-            Vector3::new(0.0, 0.0, -h.z + t),
-        ),
-        boxed(
-            "+x wall",
-            Vector3::new(t, h.y, h.z),
-            Vector3::new(h.x - t, 0.0, 0.0),
-        ),
-        boxed(
-            "-x wall",
-            Vector3::new(t, h.y, h.z),
-            Vector3::new(-h.x + t, 0.0, 0.0),
-        ),
-        boxed(
-            "+y wall",
-            Vector3::new(h.x - WALL, t, h.z),
-            Vector3::new(0.0, h.y - t, 0.0),
-        ),
-        boxed(
-            "-y wall",
-            Vector3::new(h.x - WALL, t, h.z),
-            Vector3::new(0.0, -h.y + t, 0.0),
-        ),
-    ];
+    let mut out: Vec<PlacedBody> = drawer.parts(opening).into_iter().map(placed).collect();
     if with_knob {
-        out.push(PlacedBody {
-            name: drawer.knob.name.clone(),
-            shape: Shape::Box {
-                half_extents: 0.5 * drawer.knob.size,
-            },
-            world_from_body: drawer.world_from_knob(opening),
-        });
+        out.push(placed(drawer.knob_body(opening)));
     }
     out
 }
@@ -97,7 +62,7 @@ pub fn outer_shape(drawer: &Drawer) -> Shape {
 
 /// Inner height of the drawer (from the top of its bottom to its rim), metres.
 pub fn inner_height(drawer: &Drawer) -> f64 {
-    drawer.size.z - WALL
+    drawer.inner_height()
 }
 
 /// Where an object of half height `half_z` is released for the `slot`-th drop into the drawer

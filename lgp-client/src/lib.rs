@@ -2,6 +2,7 @@
 //! reachability costs, keyframe optimisation, full-path optimisation), with an independent
 //! verifier and plan output.
 
+pub mod actions;
 pub mod bench;
 pub mod drawer;
 pub mod drive;
@@ -14,5 +15,6 @@ pub mod rai;
 pub mod search;
 pub mod svg;
 pub mod task;
+pub mod timing;
 pub mod trajectory;
 pub mod verify;

@@ -137,6 +137,10 @@ struct PlanArgs {
     /// of least path cost (default: the first verified plan).
     #[arg(long, value_name = "SECONDS")]
     anytime: Option<f64>,
+    /// Bound the whole plan to this many seconds; past it the planner stops and plan.json says
+    /// `"status": "timeout"` (or returns the best verified plan found by then)
+    #[arg(long, value_name = "SECONDS")]
+    timeout: Option<f64>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -408,11 +412,19 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     use lgp::task::Task;
 
     let t0 = std::time::Instant::now();
-    let task = Task::load(&a.scenario, a.seed)?;
     let mode = if a.mode == "baseline" {
         Mode::Baseline
     } else {
         Mode::Rlgp
+    };
+    let task = match Task::load(&a.scenario, a.seed) {
+        Ok(t) => t,
+        Err(e) => {
+            // A script reads the outcome from plan.json as for any other plan; the error line
+            // and the exit code say it too.
+            write_invalid_input(a, mode, &e.to_string());
+            return Err(e.into());
+        }
     };
     eprintln!(
         "scenario {} (seed {}): {} objects, goal {}",
@@ -428,9 +440,15 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         Some(s) if s.is_finite() && s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
         Some(s) => anyhow::bail!("--anytime must be a positive number of seconds, got {s}"),
     };
+    let timeout = match a.timeout {
+        None => None,
+        Some(s) if s.is_finite() && s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
+        Some(s) => anyhow::bail!("--timeout must be a positive number of seconds, got {s}"),
+    };
     let options = PlanOptions {
         mode,
         anytime,
+        timeout,
         ..PlanOptions::default()
     };
     let result = plan(&task, Some(oracle.as_ref() as &dyn ReachOracle), &options);
@@ -450,6 +468,7 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         joint_names: task.workspace.model().joint_names().to_vec(),
         points: vec![lgp::plan::start_configuration(&task)],
         phase_starts: vec![0],
+        ..Default::default()
     };
     let traj = result.trajectory.as_ref().unwrap_or(&empty);
     let title = format!(
@@ -474,7 +493,8 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         );
     } else if let Some(f) = &result.failure {
         println!(
-            "no verified plan: {} level{}: {}",
+            "no verified plan ({}): {} level{}: {}",
+            result.status.as_str(),
             f.level,
             f.action_index
                 .map_or_else(String::new, |i| format!(", action {i}")),
@@ -492,6 +512,26 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     );
     println!("wrote {} and {}", json_path.display(), svg_path.display());
     Ok(())
+}
+
+/// plan.json for a request that could not be planned as given (`"status": "invalid_input"`),
+/// when the output folder can be written; otherwise nothing (the error line says it all).
+fn write_invalid_input(a: &PlanArgs, mode: lgp::search::Mode, reason: &str) {
+    let doc = serde_json::json!({
+        "status": lgp::plan::PlanStatus::InvalidInput,
+        "success": false,
+        "mode": mode,
+        "scenario": a.scenario.display().to_string(),
+        "seed": a.seed,
+        "actions": [],
+        "trajectory": null,
+        "failure": lgp::plan::Failure::new(lgp::plan::FailureLevel::Input, None, reason.to_string()),
+    });
+    if std::fs::create_dir_all(&a.out).is_ok()
+        && let Ok(text) = serde_json::to_string_pretty(&doc)
+    {
+        let _ = std::fs::write(a.out.join("plan.json"), text);
+    }
 }
 
 fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {

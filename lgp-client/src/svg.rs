@@ -115,8 +115,12 @@ pub fn plan_svg(
         let _ = writeln!(s, r#"<g class="issues">"#);
         for issue in &report.issues {
             let (class, colour, dash) = match issue.kind {
-                IssueKind::Collision => ("collision", COLLISION_COLOUR, ""),
-                IssueKind::JointLimit => ("limit", LIMIT_COLOUR, r#" stroke-dasharray="6 4""#),
+                IssueKind::Collision | IssueKind::Settle | IssueKind::Switch => {
+                    ("collision", COLLISION_COLOUR, "")
+                }
+                IssueKind::JointLimit | IssueKind::Timing | IssueKind::Continuity => {
+                    ("limit", LIMIT_COLOUR, r#" stroke-dasharray="6 4""#)
+                }
                 IssueKind::Malformed => continue,
             };
             let pts = stretch(&base, issue);

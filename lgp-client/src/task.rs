@@ -12,6 +12,9 @@
 //! grasp_tolerance_deg = 20                    # picks and places (top-down grasps)
 //! approach = [0.0, 0.0, -1.0]                 # optional: where that axis points instead
 //!                                             # (e.g. [1, 0, 0]: side grasps from -x)
+//! touch_travel = 0.05                         # optional: end-effector travel (m) over which
+//!                                             # the hand may touch what it grasps or lets go
+//!                                             # of (default: the verifier's, 0.05)
 //! # goal_any = [["(on a tray)"], ["(on b tray)"]]  # instead of `goal`: any one alternative
 //!
 //! [randomise]                                 # optional
@@ -119,6 +122,7 @@ struct RawTask {
     grasp_axis: Option<[f64; 3]>,
     grasp_tolerance_deg: Option<f64>,
     approach: Option<[f64; 3]>,
+    touch_travel: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -142,6 +146,10 @@ pub struct Task {
     pub workspace: Arc<Workspace>,
     /// The scene with the objects where this seed put them.
     pub scene: Scene,
+    /// `[task] touch_travel`: over how much end-effector travel the hand may touch what it
+    /// grasps or lets go of, metres, when the scenario sets it (objects wider than the hand
+    /// opens need more than the verifier's default).
+    pub touch_travel: Option<f64>,
     /// The domain.
     pub domain: Domain,
     /// The problem generated from the scene.
@@ -182,6 +190,7 @@ impl Task {
             )));
         };
         let domain = pddl::load_domain(base.join(&task.domain))?;
+        crate::actions::check_domain(&domain).map_err(TaskError::Scenario)?;
         let approach = match task.approach {
             None => -Vector3::z_axis(),
             Some(a) => {
@@ -209,6 +218,13 @@ impl Task {
             }
             None => None,
         };
+        if let Some(t) = task.touch_travel
+            && !(t.is_finite() && t >= 0.0)
+        {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [task].touch_travel must be a distance in metres, 0 or more, got {t}"
+            )));
+        }
         let start = start_configuration(&workspace, raw.start.as_ref(), &origin)?;
         let mut scene = workspace.scene().clone();
         // Objects rest REST_GAP above their support (the file gives the touching height).
@@ -252,6 +268,7 @@ impl Task {
         let goals: Vec<pddl::Goal> = problems.iter().map(|p| p.goal.clone()).collect();
         let problem = problems.swap_remove(0);
         Ok(Task {
+            touch_travel: task.touch_travel,
             grasp,
             approach,
             goals,

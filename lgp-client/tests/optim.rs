@@ -41,6 +41,7 @@ fn empty_geometry() -> PhaseGeometry {
     PhaseGeometry {
         placed: Vec::new(),
         attached: None,
+        touch: Vec::new(),
     }
 }
 
@@ -225,22 +226,21 @@ fn a_carried_object_is_placed_upright() {
     let w = world(TABLE);
     let start = m.rest().to_vec();
     let (pick, place) = (Point3::new(1.25, -0.2, 0.80), Point3::new(1.25, 0.2, 0.80));
-    // Top grasps within 20 degrees; the guesses lean 15 degrees one way at the pick and the
-    // other way at the place, so the block would be let go of 30 degrees off upright.
-    let leaning = |angle: f64| AxisAlignment {
+    // The grasp axis is held within 3 degrees of leaning 15 degrees one way at the pick and
+    // the other way at the place: held as it was picked, the block would be let go of 30
+    // degrees off upright. It stands upright only if the hand turns half a turn about the
+    // vertical between the two (the wrist roll), which nothing but the carry asks for.
+    let leaning = |angle: f64, tolerance: f64| AxisAlignment {
         ee_axis: Vector3::x_axis(),
         world_axis: nalgebra::Unit::new_normalize(Vector3::new(angle.sin(), 0.0, -angle.cos())),
-        tolerance: 0.02,
+        tolerance,
     };
-    let q_pick = ik(&m, &w, pick, Some(leaning(0.26)), &start);
-    let q_place = ik(&m, &w, place, Some(leaning(-0.26)), &q_pick);
-    let spec = |target, initial| KeyframeSpec {
+    let q_pick = ik(&m, &w, pick, Some(leaning(0.26, 0.02)), &start);
+    let q_place = ik(&m, &w, place, Some(leaning(-0.26, 0.02)), &q_pick);
+    let spec = |target, initial, lean| KeyframeSpec {
         target,
         tolerance: 0.005,
-        approach: Some(AxisAlignment {
-            tolerance: 20f64.to_radians(),
-            ..top_down()
-        }),
+        approach: Some(leaning(lean, 3f64.to_radians())),
         geometry: empty_geometry(),
         initial,
     };
@@ -248,7 +248,10 @@ fn a_carried_object_is_placed_upright() {
         model: &m,
         world: &w,
         start: start.clone(),
-        keyframes: vec![spec(pick, q_pick.clone()), spec(place, q_place.clone())],
+        keyframes: vec![
+            spec(pick, q_pick.clone(), 0.26),
+            spec(place, q_place.clone(), -0.26),
+        ],
         carries,
     };
     let options = OptimOptions::default();
@@ -375,6 +378,7 @@ fn path_round_a_table_is_collision_free_and_smoother_than_its_waypoints() {
         joint_names: m.joint_names().to_vec(),
         points: raw,
         phase_starts: vec![0],
+        ..Default::default()
     };
     let (c_opt, c_init, c_raw) = (
         path_cost(&m, &traj, &options),
@@ -565,6 +569,7 @@ fn carried_object_clears_a_low_wall() {
             shape: block.clone(),
             ee_from_object,
         }),
+        touch: Vec::new(),
     };
     let problem = PathProblem {
         model: &m,
@@ -726,6 +731,7 @@ fn three_object_pick_and_place_plan() {
             geometry: PhaseGeometry {
                 placed: resting(k),
                 attached: None,
+                touch: Vec::new(),
             },
             initial: guess,
         });
@@ -763,6 +769,7 @@ fn three_object_pick_and_place_plan() {
             geometry: PhaseGeometry {
                 placed: resting(2 * i),
                 attached: None,
+                touch: Vec::new(),
             },
             waypoints: Vec::new(),
             fixed: false,
@@ -779,6 +786,7 @@ fn three_object_pick_and_place_plan() {
                     shape: block.clone(),
                     ee_from_object,
                 }),
+                touch: Vec::new(),
             },
             waypoints: Vec::new(),
             fixed: false,

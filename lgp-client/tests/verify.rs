@@ -1,54 +1,135 @@
-//! Tests of the independent verifier and the plan picture, on the PR2.
+//! Tests of the independent verifier (and the plan picture) on hand-built PR2 plans with known
+//! contacts: each is rejected with the message that names what touched, and the clean plan
+//! they are made from passes.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+use lgp::actions::{PlanAction, Step};
 use lgp::svg::plan_svg;
-use lgp::trajectory::{Attachment, PhaseGeometry, PlacedBody, Trajectory};
-use lgp::verify::{IssueKind, VerifyOptions, VerifyReport, verify};
-use nalgebra::{Isometry3, Vector3};
-use robots::collision::in_collision;
-use robots::{CollisionWorld, FkState, LoadOptions, RobotModel, Scene, Shape};
+use lgp::task::Task;
+use lgp::trajectory::Trajectory;
+use lgp::verify::{IssueKind, VerifyOptions, VerifyReport, verify_plan};
+use nalgebra::{Point3, Vector3};
+use robots::collision::{first_collision, proximities};
+use robots::geometry::to_pose;
+use robots::ik::AxisAlignment;
+use robots::{CollisionWorld, FkState, IkOptions, IkSolver, Scene};
 
-fn pr2() -> RobotModel {
-    RobotModel::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/pr2"),
-        &LoadOptions::default(),
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// A task from a scene body (boxes, trays, objects) with the PR2, the pick-and-place domain
+/// and `goal`, written to a temporary scenario file.
+struct Fixture {
+    _dir: tempfile::TempDir,
+    task: Task,
+}
+
+fn fixture(scene: &str, goal: &str, extra_task: &str) -> Fixture {
+    let dir = tempfile::tempdir().unwrap();
+    let root = root().canonicalize().unwrap();
+    let text = format!(
+        r#"robot = "{}"
+name = "verifier_test"
+{scene}
+[task]
+domain = "{}"
+goal = ["{goal}"]
+grasp_axis = [1.0, 0.0, 0.0]
+{extra_task}
+
+[graph]
+bounds_min = [-1.0, -1.5, 0.6]
+bounds_max = [2.0, 1.5, 1.2]
+n_nodes = 50
+seed = 1
+"#,
+        root.join("robots/pr2").display(),
+        root.join("scenarios/domains/pick_place.pddl").display(),
+    );
+    let path = dir.path().join("scenario.toml");
+    std::fs::write(&path, text).unwrap();
+    let task = Task::load(&path, 1).unwrap_or_else(|e| panic!("{e}"));
+    Fixture { _dir: dir, task }
+}
+
+/// A table (top at z = 0.7, x 0.8..1.4), a tray at its +y end, a block and `more`.
+fn table_scene(block_size: [f64; 3], more: &str) -> String {
+    format!(
+        r#"
+[[box]]
+name = "table"
+kind = "table"
+size = [0.6, 1.4, 0.1]
+position = [1.1, 0.0, 0.65]
+
+[[tray]]
+name = "tray"
+on = "table"
+size = [0.3, 0.4, 0.03]
+position = [1.0, 0.45]
+
+[[object]]
+name = "block"
+on = "table"
+size = [{}, {}, {}]
+position = [1.0, 0.0]
+{more}
+"#,
+        block_size[0], block_size[1], block_size[2]
     )
-    .expect("PR2 loads")
 }
 
-fn scene(text: &str) -> Scene {
-    Scene::from_toml_str(text, "test scene").expect("scene parses")
+fn actions(list: &[(&str, &[&str])]) -> Vec<PlanAction> {
+    list.iter()
+        .map(|(n, a)| PlanAction {
+            name: n.to_string(),
+            args: a.iter().map(|s| s.to_string()).collect(),
+        })
+        .collect()
 }
 
-/// The rest posture with the base at (x, y, yaw).
-fn at(m: &RobotModel, x: f64, y: f64, yaw: f64) -> Vec<f64> {
-    let mut q = m.rest().to_vec();
-    q[0] = x;
-    q[1] = y;
-    q[2] = yaw;
-    q
+/// Top-down IK to `target` seeded by `seed`, in the static world.
+fn ik(task: &Task, target: Point3<f64>, seed: &[f64]) -> Vec<f64> {
+    let model = task.workspace.model();
+    let mut solver = IkSolver::new(model, task.workspace.world());
+    let opts = IkOptions {
+        seed_configuration: Some(seed.to_vec()),
+        alignment: Some(AxisAlignment {
+            ee_axis: Vector3::x_axis(),
+            world_axis: -Vector3::z_axis(),
+            tolerance: 0.05,
+        }),
+        attempts: 32,
+        ..IkOptions::default()
+    };
+    solver
+        .solve(&target, &opts, 7)
+        .unwrap_or_else(|e| panic!("IK to {target:?}: {e}"))
+        .q
 }
 
-fn traj(m: &RobotModel, points: Vec<Vec<f64>>, phase_starts: Vec<usize>) -> Trajectory {
-    Trajectory {
-        joint_names: m.joint_names().to_vec(),
+/// `points` with `phase_starts`, made executable as the planner makes its paths (continuous,
+/// timed, with gripper events).
+fn timed(
+    task: &Task,
+    plan: &[PlanAction],
+    points: Vec<Vec<f64>>,
+    phase_starts: Vec<usize>,
+) -> Trajectory {
+    let model = task.workspace.model();
+    let raw = Trajectory {
+        joint_names: model.joint_names().to_vec(),
         points,
         phase_starts,
-    }
-}
-
-fn empty_phase() -> PhaseGeometry {
-    PhaseGeometry {
-        placed: vec![],
-        attached: None,
-    }
-}
-
-fn free(m: &RobotModel, world: &CollisionWorld, q: &[f64]) -> bool {
-    let mut s = FkState::new(m);
-    s.update(m, q);
-    !in_collision(m, &mut s, world)
+        ..Default::default()
+    };
+    let steps: Vec<Step<'_>> = plan
+        .iter()
+        .map(|a| Step::new(&a.name, &a.args).unwrap())
+        .collect();
+    lgp::timing::executable(model, &raw, &steps, None).unwrap()
 }
 
 fn describe(report: &VerifyReport) -> String {
@@ -56,561 +137,664 @@ fn describe(report: &VerifyReport) -> String {
         .issues
         .iter()
         .map(|i| i.to_string())
+        .chain(report.goal_reason.clone())
         .collect::<Vec<_>>()
         .join("\n")
 }
 
-const TABLE: &str = r#"
-name = "one_table"
+fn has(report: &VerifyReport, kind: IssueKind, words: &[&str]) -> bool {
+    report
+        .issues_of(kind)
+        .any(|i| words.iter().all(|w| i.message.contains(w)))
+}
 
+/// The keyframes of a clean pick of `block` at (1.0, 0.0) and a place on the tray, with
+/// hovers 0.15 m over each.
+struct Clean {
+    q0: Vec<f64>,
+    hover: Vec<f64>,
+    grasp: Vec<f64>,
+    lift: Vec<f64>,
+    over_tray: Vec<f64>,
+    place: Vec<f64>,
+}
+
+fn clean(task: &Task, block_half_z: f64, place_at: Point3<f64>) -> Clean {
+    let q0 = lgp::plan::start_configuration(task);
+    let block = Point3::new(1.0, 0.0, 0.7 + 0.002 + block_half_z);
+    let up = Vector3::new(0.0, 0.0, 0.15);
+    let hover = ik(task, block + up, &q0);
+    let grasp = ik(task, block, &hover);
+    let lift = ik(task, block + up, &grasp);
+    let over_tray = ik(task, place_at + up, &lift);
+    let place = ik(task, place_at, &over_tray);
+    Clean {
+        q0,
+        hover,
+        grasp,
+        lift,
+        over_tray,
+        place,
+    }
+}
+
+/// The clean plan's place point: over the tray's centre, the block's bottom 3 cm over it.
+fn tray_point(block_half_z: f64) -> Point3<f64> {
+    Point3::new(1.0, 0.45, 0.73 + 0.03 + block_half_z)
+}
+
+fn pick_place() -> Vec<PlanAction> {
+    actions(&[("pick", &["block", "table"]), ("place", &["block", "tray"])])
+}
+
+fn clean_trajectory(task: &Task, c: &Clean, plan: &[PlanAction]) -> Trajectory {
+    timed(
+        task,
+        plan,
+        vec![
+            c.q0.clone(),
+            c.hover.clone(),
+            c.grasp.clone(),
+            c.lift.clone(),
+            c.over_tray.clone(),
+            c.place.clone(),
+        ],
+        vec![0, 2],
+    )
+}
+
+#[test]
+fn a_clean_pick_and_place_verifies_and_its_goal_holds() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    let plan = pick_place();
+    let t = clean_trajectory(&f.task, &c, &plan);
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(r.ok, "{}", describe(&r));
+    assert!(r.goal_holds, "{}", describe(&r));
+    assert!(r.checked_states > 100, "{}", r.checked_states);
+    // Where the block ended: on the tray, level, resting 1 mm over it.
+    let b = &r.final_objects[0];
+    assert_eq!(b.support.as_deref(), Some("tray"));
+    assert!(
+        (b.position[2] - (0.73 + 0.05 + 0.001)).abs() < 1e-6,
+        "{:?}",
+        b
+    );
+    assert!((b.position[0] - 1.0).abs() < 0.005 && (b.position[1] - 0.45).abs() < 0.005);
+}
+
+#[test]
+fn an_arm_through_the_block_to_pick_is_a_collision() {
+    // The block floats where the upper arm is when the robot stands at the start: the arm
+    // starts inside it, far from the grasp.
+    let probe = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let model = probe.task.workspace.model();
+    let q0 = lgp::plan::start_configuration(&probe.task);
+    let mut s = FkState::new(model);
+    s.update(model, &q0);
+    let upper = model.link_index("r_upper_arm_link").unwrap();
+    let g = model.link_shapes().find(|g| g.link == upper).unwrap();
+    let centre = s.frame(g.frame) * g.frame_from_geometry * Point3::origin();
+    let scene = format!(
+        r#"
 [[box]]
-name = "table_middle"
+name = "table"
 kind = "table"
-size = [1.2, 1.6, 0.1]          # x 1.4..2.6
-position = [2.0, 0.0, 0.6]
-colour = "grey"
+size = [0.6, 1.4, 0.1]
+position = [1.1, 0.0, 0.65]
 
 [[tray]]
-name = "tray_red"
-on = "table_middle"
-size = [0.3, 0.3, 0.04]
-position = [2.3, 0.5]
-colour = "red"
+name = "tray"
+on = "table"
+size = [0.3, 0.4, 0.03]
+position = [1.0, 0.45]
 
 [[object]]
-name = "block_red"
-on = "table_middle"
+name = "block"
 size = [0.05, 0.05, 0.1]
-position = [1.6, 0.3]
-colour = "red"
-
-[[object]]
-name = "block_<&>"
-on = "table_middle"
-size = [0.05, 0.05, 0.1]
-position = [2.4, -0.2]
-yaw = 0.5
-colour = "green"
-"#;
-
-#[test]
-fn standing_still_at_a_free_configuration_passes() {
-    let m = pr2();
-    let world = CollisionWorld::from_scene(&scene(TABLE));
-    let q = at(&m, 0.0, 0.0, 0.0);
-    assert!(free(&m, &world, &q));
-    let t = traj(&m, vec![q.clone(), q.clone(), q], vec![0]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(r.ok, "{}", describe(&r));
-    assert!(r.issues.is_empty());
-    assert_eq!(r.checked_states, 3);
-}
-
-#[test]
-fn a_single_point_trajectory_is_checked() {
-    let m = pr2();
-    let world = CollisionWorld::from_scene(&scene(TABLE));
-    let t = traj(&m, vec![at(&m, 2.0, 0.0, 0.0)], vec![0]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(!r.ok);
-    assert_eq!(r.checked_states, 1);
-    assert_eq!(r.issues.len(), 1, "{}", describe(&r));
-    assert_eq!(r.issues[0].kind, IssueKind::Collision);
-}
-
-#[test]
-fn driving_through_a_table_is_one_coalesced_collision() {
-    let m = pr2();
-    let world = CollisionWorld::from_scene(&scene(TABLE));
-    let (a, b) = (at(&m, 0.0, 0.0, 0.0), at(&m, 3.0, 0.0, 0.0));
-    assert!(free(&m, &world, &a) && free(&m, &world, &b));
-    // Three points so that the stretch spans a point.
-    let mid = at(&m, 1.5, 0.0, 0.0);
-    let t = traj(&m, vec![a, mid, b], vec![0]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(!r.ok);
-    assert_eq!(r.issues.len(), 1, "{}", describe(&r));
-    let issue = &r.issues[0];
-    assert_eq!(issue.kind, IssueKind::Collision);
-    assert!(
-        issue.message.starts_with("collision between "),
-        "{}",
-        issue.message
-    );
-    assert!(issue.message.contains("table_middle"), "{}", issue.message);
-    assert!(issue.message.contains("base_link"), "{}", issue.message);
-    assert_eq!(issue.phase, 0);
-    // The stretch starts in the first segment and ends in the second.
-    assert_eq!((issue.point_index, issue.until_point), (0, 1));
-    assert!(issue.t > 0.0 && issue.t < 1.0 && issue.until_t > 0.0);
-    // It starts where the robot's front meets the table's near edge (x = 1.4).
-    assert!(
-        issue.base_xy[0] > 0.4 && issue.base_xy[0] < 1.4,
-        "{:?}",
-        issue.base_xy
-    );
-    // Dense: at most 1 cm of base motion between checked states.
-    assert!(r.checked_states >= 300, "{}", r.checked_states);
-    println!("{}", describe(&r));
-}
-
-#[test]
-fn a_joint_beyond_its_limit_is_reported() {
-    let m = pr2();
-    let world = CollisionWorld::new();
-    let elbow = m
-        .joint_names()
-        .iter()
-        .position(|n| n == "r_elbow_flex_joint")
-        .expect("elbow");
-    let good = at(&m, 0.0, 0.0, 0.0);
-    let mut bad = good.clone();
-    bad[elbow] = -2.4;
-    let t = traj(&m, vec![good.clone(), bad, good], vec![0]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    let limits: Vec<_> = r.issues_of(IssueKind::JointLimit).collect();
-    assert_eq!(limits.len(), 1, "{}", describe(&r));
-    assert_eq!(
-        limits[0].message,
-        "joint r_elbow_flex_joint = -2.40 beyond [-2.32, 0.00]"
-    );
-    // The violation starts in segment 0 and ends in segment 1, around point 1.
-    assert_eq!((limits[0].point_index, limits[0].until_point), (0, 1));
-    assert!(limits[0].t > 0.9 && limits[0].until_t < 0.1);
-}
-
-#[test]
-fn a_carried_box_dragged_through_a_wall_names_the_object() {
-    let m = pr2();
-    let q0 = at(&m, 0.0, 0.0, 0.0);
-    let q1 = at(&m, 0.3, 0.0, 0.0);
-    let ee_from_object = Isometry3::translation(0.2, 0.0, 0.0);
-    let mut s = FkState::new(&m);
-    s.update(&m, &q0);
-    let c0 = (s.ee_pose(&m) * ee_from_object).translation.vector;
-    // A 2 cm wall across the object's way, 0.15 ahead of it.
-    let wall = format!(
-        r#"
-name = "wall"
-[[box]]
-name = "thin_wall"
-kind = "wall"
-size = [0.02, 0.12, 0.12]
 position = [{}, {}, {}]
 "#,
-        c0.x + 0.15,
-        c0.y,
-        c0.z
+        centre.x, centre.y, centre.z
     );
-    let world = CollisionWorld::from_scene(&scene(&wall));
-    let t = traj(&m, vec![q0.clone(), q1.clone()], vec![0]);
-    let carrying = PhaseGeometry {
-        placed: vec![],
-        attached: Some(Attachment {
-            object: "block_red".into(),
-            shape: Shape::Box {
-                half_extents: Vector3::new(0.04, 0.04, 0.04),
-            },
-            ee_from_object,
-        }),
-    };
-    let r = verify(
-        &m,
-        &world,
-        &t,
-        std::slice::from_ref(&carrying),
-        &VerifyOptions::default(),
+    let f = fixture(&scene, "(on block tray)", "");
+    let grasp = ik(&f.task, centre, &q0);
+    let plan = pick_place();
+    let t = timed(
+        &f.task,
+        &plan,
+        vec![q0.clone(), grasp.clone(), q0],
+        vec![0, 1],
     );
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
     assert!(!r.ok);
-    assert_eq!(r.issues.len(), 1, "{}", describe(&r));
-    assert_eq!(r.issues[0].kind, IssueKind::Collision);
-    assert_eq!(
-        r.issues[0].message,
-        "carried block_red collides with thin_wall"
-    );
-    // Without the object, the robot itself passes.
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(r.ok, "{}", describe(&r));
+    let hit = r
+        .issues_of(IssueKind::Collision)
+        .find(|i| i.message.contains("r_upper_arm_link") && i.message.contains("block"))
+        .unwrap_or_else(|| panic!("{}", describe(&r)));
+    assert_eq!(hit.phase, 0);
+    assert_eq!(hit.point_index, 0, "from the start: {hit}");
+    assert!(hit.depth > 0.01, "{hit}");
+    assert!(hit.message.contains("mm deep"), "{hit}");
 }
 
 #[test]
-fn interpolation_catches_a_thin_obstacle_between_free_points() {
-    let m = pr2();
-    // A 2 cm thick, 10 cm high kerb across the way at x = 0.5: only the base box crosses it.
-    let kerb = r#"
-name = "kerb"
-[[box]]
-name = "kerb"
-kind = "obstacle"
-size = [0.02, 0.4, 0.1]
-position = [0.5, 0.0, 0.05]
-"#;
-    let world = CollisionWorld::from_scene(&scene(kerb));
-    let (a, b) = (at(&m, 0.0, 0.0, 0.0), at(&m, 1.0, 0.0, 0.0));
-    assert!(free(&m, &world, &a) && free(&m, &world, &b));
-    let t = traj(&m, vec![a, b], vec![0]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert_eq!(r.issues.len(), 1, "{}", describe(&r));
-    assert_eq!(r.issues[0].message, "collision between base_link and kerb");
-    assert_eq!((r.issues[0].point_index, r.issues[0].until_point), (0, 0));
-    assert!(r.issues[0].t > 0.1 && r.issues[0].until_t < 0.9);
-    // Checking only the points would miss it.
-    let coarse = VerifyOptions {
-        max_step_m: 10.0,
-        max_step_rad: 10.0,
-    };
-    let r = verify(&m, &world, &t, &[empty_phase()], &coarse);
-    assert!(r.ok, "{}", describe(&r));
-    assert_eq!(r.checked_states, 2);
-}
-
-#[test]
-fn end_effector_motion_is_bounded_during_rotation() {
-    let m = pr2();
-    let world = CollisionWorld::new();
-    // Turning the base by 1 rad: 58 one-degree steps; the hand, about 0.8 m from the axis,
-    // moves 1.4 cm per degree, so every step is halved.
-    let t = traj(
-        &m,
-        vec![at(&m, 0.0, 0.0, 0.0), at(&m, 0.0, 0.0, 1.0)],
-        vec![0],
-    );
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(r.ok, "{}", describe(&r));
-    assert_eq!(r.checked_states, 2 * 58 + 1);
-    let loose = VerifyOptions {
-        max_step_m: 1.0,
-        ..VerifyOptions::default()
-    };
-    let r = verify(&m, &world, &t, &[empty_phase()], &loose);
-    assert_eq!(r.checked_states, 58 + 1);
-}
-
-#[test]
-fn base_yaw_is_interpolated_the_short_way_round() {
-    let m = pr2();
-    let world = CollisionWorld::new();
-    let t = traj(
-        &m,
-        vec![at(&m, 0.0, 0.0, 3.1), at(&m, 0.0, 0.0, -3.1)],
-        vec![0],
-    );
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(r.ok, "{}", describe(&r));
-    assert!(r.checked_states < 20, "{}", r.checked_states);
-}
-
-#[test]
-fn placed_bodies_belong_to_their_phase() {
-    let m = pr2();
-    let world = CollisionWorld::new();
-    let q = at(&m, 0.0, 0.0, 0.0);
-    // Points 0..=2 are phase 0, points 2..=4 phase 1; a box overlaps the base in phase 1 only.
-    let t = traj(&m, vec![q.clone(); 5], vec![0, 2]);
-    let blocker = PhaseGeometry {
-        placed: vec![PlacedBody {
-            name: "drawer_1".into(),
-            shape: Shape::Box {
-                half_extents: Vector3::new(0.1, 0.1, 0.1),
-            },
-            world_from_body: Isometry3::translation(0.2, 0.0, 0.1),
-        }],
-        attached: None,
-    };
-    let r = verify(
-        &m,
-        &world,
-        &t,
-        &[empty_phase(), blocker],
-        &VerifyOptions::default(),
-    );
-    assert_eq!(r.issues.len(), 1, "{}", describe(&r));
-    let i = &r.issues[0];
-    assert_eq!(i.message, "collision between base_link and drawer_1");
-    assert_eq!((i.phase, i.point_index, i.until_point), (1, 2, 4));
-    // Phase 0 checks points 0, 1, 2; phase 1 checks 2, 3, 4.
-    assert_eq!(r.checked_states, 6);
-}
-
-#[test]
-fn malformed_input_gives_issues_not_panics() {
-    let m = pr2();
-    let world = CollisionWorld::new();
-    let good = at(&m, 0.0, 0.0, 0.0);
-    let options = VerifyOptions::default();
-
-    // A point with a joint missing, and one with a NaN.
-    let mut nan = good.clone();
-    nan[5] = f64::NAN;
-    let t = traj(
-        &m,
-        vec![
-            good.clone(),
-            good[..5].to_vec(),
-            good.clone(),
-            nan,
-            good.clone(),
-        ],
-        vec![0],
-    );
-    let r = verify(&m, &world, &t, &[empty_phase()], &options);
-    assert!(!r.ok);
-    let bad: Vec<_> = r.issues_of(IssueKind::Malformed).collect();
-    assert_eq!(bad.len(), 2, "{}", describe(&r));
-    assert_eq!(bad[0].point_index, 1);
-    assert!(bad[0].message.contains("5 values"), "{}", bad[0].message);
-    assert_eq!(bad[1].point_index, 3);
+fn the_hand_may_touch_what_it_grasps_only_in_the_final_approach() {
+    // A block wider than the open hand (0.12 m against 0.085): the fingers slide along its
+    // sides for the last 6 cm of the straight descent (its top 5 cm over its centre, the
+    // fingertips 1 cm past the hand's point).
+    let scene = table_scene([0.12, 0.12, 0.1], "");
+    let plan = pick_place();
+    let strict = fixture(&scene, "(on block tray)", "");
+    let c = clean(&strict.task, 0.05, tray_point(0.05));
+    let t = clean_trajectory(&strict.task, &c, &plan);
+    let r = verify_plan(&strict.task, &plan, &t, &VerifyOptions::default());
     assert!(
-        bad[1].message.contains("r_shoulder_lift_joint"),
+        has(&r, IssueKind::Collision, &["finger", "block"]),
         "{}",
-        bad[1].message
+        describe(&r)
     );
-    assert_eq!(r.issues.len(), 2, "{}", describe(&r));
-    // The report round-trips through JSON (no NaN in it).
-    let json = serde_json::to_string(&r).unwrap();
-    let back: VerifyReport = serde_json::from_str(&json).unwrap();
-    assert_eq!(back, r);
-
-    // Phase count mismatch.
-    let t = traj(&m, vec![good.clone(), good.clone()], vec![0, 1]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &options);
-    assert!(!r.ok);
-    assert_eq!(r.issues.len(), 1, "{}", describe(&r));
-    assert_eq!(r.issues[0].kind, IssueKind::Malformed);
-    assert!(
-        r.issues[0]
-            .message
-            .contains("1 phase geometries for 2 phases")
-    );
-
-    // No points, no phases, phases out of range, wrong joint names, bad options.
-    let cases = [
-        traj(&m, vec![], vec![0]),
-        traj(&m, vec![good.clone()], vec![]),
-        traj(&m, vec![good.clone()], vec![3]),
-        Trajectory {
-            joint_names: vec!["a".into()],
-            points: vec![good.clone()],
-            phase_starts: vec![0],
-        },
-    ];
-    for t in &cases {
-        let phases = vec![empty_phase(); t.phase_starts.len()];
-        let r = verify(&m, &world, t, &phases, &options);
-        assert!(!r.ok, "{t:?}");
-        assert!(
-            r.issues.iter().all(|i| i.kind == IssueKind::Malformed),
-            "{}",
-            describe(&r)
-        );
+    // Only the fingers, and only near the grasp: nothing else touches the block.
+    for i in r.issues_of(IssueKind::Collision) {
+        assert!(i.message.contains("finger"), "{i}");
+        assert_eq!(i.phase, 0, "{i}");
     }
-    let zero = VerifyOptions {
-        max_step_m: 0.0,
-        max_step_rad: f64::NAN,
-    };
-    let t = traj(&m, vec![good.clone()], vec![0]);
-    let r = verify(&m, &world, &t, &[empty_phase()], &zero);
-    assert_eq!(r.issues.len(), 2, "{}", describe(&r));
-
-    // An invalid placed body or attachment.
-    let broken = PhaseGeometry {
-        placed: vec![PlacedBody {
-            name: "flat".into(),
-            shape: Shape::Box {
-                half_extents: Vector3::new(0.1, 0.0, 0.1),
-            },
-            world_from_body: Isometry3::identity(),
-        }],
-        attached: Some(Attachment {
-            object: "ghost".into(),
-            shape: Shape::Sphere { radius: -1.0 },
-            ee_from_object: Isometry3::identity(),
-        }),
-    };
-    let r = verify(&m, &world, &t, &[broken], &options);
-    assert_eq!(r.issues.len(), 2, "{}", describe(&r));
-    assert!(r.issues.iter().all(|i| i.kind == IssueKind::Malformed));
+    // With a window of 8 cm of travel (the scenario's touch_travel), the same plan passes.
+    let wide = fixture(&scene, "(on block tray)", "touch_travel = 0.08");
+    let r = verify_plan(&wide.task, &plan, &t, &VerifyOptions::default());
+    assert!(r.ok, "{}", describe(&r));
 }
-
-// -------------------------------------------------------------------------------------------
-// Picture
-// -------------------------------------------------------------------------------------------
-
-/// Minimal well-formedness check: every tag is closed in order, attributes are quoted.
-fn check_balanced(svg: &str) {
-    let mut stack: Vec<String> = Vec::new();
-    let mut rest = svg;
-    while let Some(open) = rest.find('<') {
-        let after = &rest[open + 1..];
-        let close = after.find('>').expect("unterminated tag");
-        let tag = &after[..close];
-        rest = &after[close + 1..];
-        if tag.starts_with('?') || tag.starts_with('!') {
-            continue;
-        }
-        assert_eq!(
-            tag.matches('"').count() % 2,
-            0,
-            "unbalanced quotes in <{tag}>"
-        );
-        if let Some(name) = tag.strip_prefix('/') {
-            let top = stack.pop().expect("closing tag without opening");
-            assert_eq!(top, name.trim(), "mismatched </{name}>");
-        } else if !tag.ends_with('/') {
-            let name = tag.split_whitespace().next().expect("tag name");
-            stack.push(name.to_string());
-        }
-        // Text between tags must not hold a raw '&' that is not an entity, nor a '>'.
-        let text = &rest[..rest.find('<').unwrap_or(rest.len())];
-        for (i, _) in text.match_indices('&') {
-            let ent = &text[i..];
-            assert!(
-                ["&amp;", "&lt;", "&gt;", "&quot;", "&apos;"]
-                    .iter()
-                    .any(|e| ent.starts_with(e)),
-                "raw & in text: {ent}"
-            );
-        }
-    }
-    assert!(stack.is_empty(), "unclosed tags {stack:?}");
-}
-
-/// Everything else the picture draws: a cabinet with a drawer, a rotated wall, a cylinder and a
-/// tilted box.
-const EXTRAS: &str = r##"
-[[box]]
-name = "wall_west"
-kind = "wall"
-size = [0.1, 2.0, 1.0]
-position = [-1.5, 0.0, 0.5]
-yaw = 0.3
-colour = "brown"
-
-[[box]]
-name = "ramp"
-size = [0.6, 0.4, 0.1]
-position = [-1.0, 2.0, 0.3]
-rpy = [0.4, 0.2, 0.5]
-colour = "#336699"
-
-[[cylinder]]
-name = "bin"
-radius = 0.2
-height = 0.5
-position = [1.0, 2.0, 0.25]
-colour = [0.2, 0.6, 0.2]
-
-[[cabinet]]
-name = "cabinet"
-[[cabinet.part]]
-name = "cabinet_top"
-kind = "table"
-size = [0.5, 0.6, 0.04]
-position = [0.0, -2.5, 0.78]
-[cabinet.drawer]
-name = "drawer"
-size = [0.46, 0.54, 0.3]
-position = [0.02, -2.5, 0.6]
-open_direction = [1, 0, 0]
-travel = 0.35
-opening = 0.2
-colour = "orange"
-[cabinet.drawer.knob]
-name = "drawer_knob"
-size = [0.03, 0.1, 0.03]
-offset = [0.245, 0.0, 0.0]
-"##;
 
 #[test]
-fn picture_is_well_formed_and_shows_the_scene() {
-    let m = pr2();
-    let sc = scene(&format!("{TABLE}\n{EXTRAS}"));
-    let world = CollisionWorld::from_scene(&sc);
-    let t = traj(
-        &m,
+fn a_carried_block_through_the_torso_names_the_link() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let model = f.task.workspace.model();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    // Search (seeded) for an arm posture from the lift that brings the hand's point into the
+    // torso's box: the carried block goes with it.
+    let torso = model.link_index("torso_lift_link").unwrap();
+    let g = model.link_shapes().find(|g| g.link == torso).unwrap();
+    let (parry, local) = g.shape.to_parry().unwrap();
+    let mut s = FkState::new(model);
+    let mut rng = 1_u64;
+    let mut next = || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let into_torso = (0..20_000)
+        .map(|_| {
+            let mut q = c.lift.clone();
+            for (j, l) in model.limits().iter().enumerate().skip(4) {
+                q[j] = l.lower + next() * (l.upper - l.lower);
+            }
+            q
+        })
+        .find(|q| {
+            s.update(model, q);
+            let hand = s.ee_position(model);
+            let pose = to_pose(&(s.frame(g.frame) * g.frame_from_geometry * local));
+            parry.contains_point(
+                &pose,
+                parry3d_f64::math::Vector::new(hand.x, hand.y, hand.z),
+            )
+        })
+        .expect("an arm posture with the hand in the torso");
+    let plan = pick_place();
+    let t = timed(
+        &f.task,
+        &plan,
         vec![
-            at(&m, 0.0, 0.0, 0.3),
-            at(&m, 0.0, 1.0, 0.0),
-            at(&m, 1.0, 1.2, 0.0),
-            at(&m, 0.5, -1.0, 0.0),
+            c.q0.clone(),
+            c.hover.clone(),
+            c.grasp.clone(),
+            c.lift.clone(),
+            into_torso,
+            c.place.clone(),
         ],
         vec![0, 2],
     );
-    let r = verify(
-        &m,
-        &world,
-        &t,
-        &[empty_phase(), empty_phase()],
-        &VerifyOptions::default(),
-    );
-    let svg = plan_svg(&sc, &t, Some(&r), "plan <one & only>");
-    assert!(svg.starts_with("<svg"), "{}", &svg[..40.min(svg.len())]);
-    assert!(svg.trim_end().ends_with("</svg>"));
-    check_balanced(&svg);
-    assert!(svg.contains("block_red"));
-    assert!(svg.contains("block_&lt;&amp;&gt;"));
-    assert!(svg.contains("plan &lt;one &amp; only&gt;"));
-    assert!(svg.contains("tray_red") || svg.contains("rgb(255,0,0)"));
-    assert!(svg.contains("<polyline"), "the base path");
-    // Footprints: rotated rectangles for upright boxes, a circle for the cylinder, a polygon
-    // for the tilted box; the drawer and its knob in their colours.
-    assert!(svg.contains("<title>wall_west</title>"));
-    assert!(svg.contains(r#"class="wall""#) && svg.contains("rotate("));
-    assert!(svg.contains("<circle class=\"obstacle\""), "the cylinder");
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
     assert!(
-        svg.contains("<polygon class=\"obstacle\""),
-        "the tilted box"
+        has(
+            &r,
+            IssueKind::Collision,
+            &["carried block", "torso_lift_link"]
+        ),
+        "{}",
+        describe(&r)
     );
-    assert!(svg.contains("<title>drawer_knob</title>"));
-    assert!(svg.contains("rgb(255,165,0)"), "the orange drawer");
-    assert!(svg.contains("1 m"), "the scale bar");
-    assert!(svg.contains("Legend"));
-    // A free path has no red stretch.
-    assert!(r.ok, "{}", describe(&r));
-    assert!(!svg.contains(r#"class="collision""#));
+}
+
+#[test]
+fn a_block_let_go_of_past_the_trays_edge_does_not_reach_the_goal() {
+    // The tray spans x 0.85..1.15. Let go of with its centre 3 cm past the +x edge, the 5 cm
+    // block (turned as the hand holds it) still lands on the tray's rim and tips off it.
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let plan = pick_place();
+    let edge = Point3::new(1.18, 0.45, 0.73 + 0.03 + 0.05);
+    let c = clean(&f.task, 0.05, edge);
+    let t = clean_trajectory(&f.task, &c, &plan);
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(
+        has(&r, IssueKind::Settle, &["tip off 'tray'", "past the edge"]),
+        "{}",
+        describe(&r)
+    );
+    assert!(!r.goal_holds);
+    // 6 cm past the edge it misses the tray (its half diagonal is 3.5 cm) and lands on the
+    // table: the motion is fine, the goal does not hold.
+    let off = Point3::new(1.21, 0.45, 0.73 + 0.03 + 0.05);
+    let c = clean(&f.task, 0.05, off);
+    let t = clean_trajectory(&f.task, &c, &plan);
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(r.ok, "the motion itself is fine: {}", describe(&r));
+    assert!(!r.goal_holds);
+    let why = r.goal_reason.clone().unwrap();
+    assert!(
+        why.contains("(on block tray)") && why.contains("rests on 'table'"),
+        "{why}"
+    );
+    assert_eq!(r.final_objects[0].support.as_deref(), Some("table"));
+}
+
+#[test]
+fn a_block_let_go_of_tilted_is_refused() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let model = f.task.workspace.model();
+    let plan = pick_place();
+    let mut c = clean(&f.task, 0.05, tray_point(0.05));
+    let wrist = model
+        .joint_names()
+        .iter()
+        .position(|n| n == "r_wrist_flex_joint")
+        .unwrap();
+    c.place[wrist] += 0.5;
+    let t = clean_trajectory(&f.task, &c, &plan);
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(
+        has(&r, IssueKind::Settle, &["degrees from upright"]),
+        "{}",
+        describe(&r)
+    );
+}
+
+#[test]
+fn a_yaw_that_wraps_between_points_is_a_continuity_issue() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let plan = pick_place();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    let mut t = clean_trajectory(&f.task, &c, &plan);
+    let cut = t.points.len() / 2;
+    for p in &mut t.points[cut..] {
+        p[2] += 2.0 * std::f64::consts::PI;
+    }
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    let issue = r
+        .issues_of(IssueKind::Continuity)
+        .next()
+        .unwrap_or_else(|| panic!("{}", describe(&r)));
+    assert!(issue.message.contains("the yaw wraps"), "{issue}");
+    assert_eq!(issue.point_index, cut - 1);
+}
+
+#[test]
+fn timing_over_the_limits_or_missing_is_refused() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let plan = pick_place();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    let t = clean_trajectory(&f.task, &c, &plan);
+    let mut fast = t.clone();
+    for x in &mut fast.time_from_start {
+        *x *= 0.5;
+    }
+    let r = verify_plan(&f.task, &plan, &fast, &VerifyOptions::default());
+    assert!(
+        has(&r, IssueKind::Timing, &["over its limit"]),
+        "{}",
+        describe(&r)
+    );
+    let mut untimed = t.clone();
+    untimed.time_from_start.clear();
+    let r = verify_plan(&f.task, &plan, &untimed, &VerifyOptions::default());
+    assert!(
+        has(&r, IssueKind::Timing, &["times for"]),
+        "{}",
+        describe(&r)
+    );
+    let mut late = t.clone();
+    late.events[0].point += 1;
+    let r = verify_plan(&f.task, &plan, &late, &VerifyOptions::default());
+    assert!(
+        has(&r, IssueKind::Malformed, &["gripper event 0"]),
+        "{}",
+        describe(&r)
+    );
+}
+
+#[test]
+fn a_grasp_away_from_the_block_is_a_switch_issue() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let plan = pick_place();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    // The hand closes at the hover, 0.15 m over the block.
+    let t = timed(
+        &f.task,
+        &plan,
+        vec![
+            c.q0.clone(),
+            c.hover.clone(),
+            c.over_tray.clone(),
+            c.place.clone(),
+        ],
+        vec![0, 1],
+    );
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(
+        has(
+            &r,
+            IssueKind::Switch,
+            &["action 0 (pick block table)", "0.15"]
+        ),
+        "{}",
+        describe(&r)
+    );
+    // The release then finds an empty hand.
+    assert!(
+        has(&r, IssueKind::Switch, &["does not hold 'block'"]),
+        "{}",
+        describe(&r)
+    );
+}
+
+#[test]
+fn a_self_collision_is_found() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let model = f.task.workspace.model();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    // A seeded search of arm postures that the robot model (the planner's own checker) calls
+    // a self-collision; the verifier must find it too.
+    let empty = CollisionWorld::new();
+    let mut s = FkState::new(model);
+    let mut rng = 7_u64;
+    let mut next = || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let folded = (0..20_000)
+        .map(|_| {
+            let mut q = c.q0.clone();
+            for (j, l) in model.limits().iter().enumerate().skip(4) {
+                q[j] = l.lower + next() * (l.upper - l.lower);
+            }
+            q
+        })
+        .find(|q| {
+            s.update(model, q);
+            first_collision(model, &mut s, &empty).is_some_and(|p| p.self_collision)
+        })
+        .expect("a self-colliding posture");
+    let plan = pick_place();
+    let t = timed(
+        &f.task,
+        &plan,
+        vec![
+            c.q0.clone(),
+            folded,
+            c.hover.clone(),
+            c.grasp.clone(),
+            c.place.clone(),
+        ],
+        vec![0, 3],
+    );
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(
+        has(&r, IssueKind::Collision, &["self-collision between"]),
+        "{}",
+        describe(&r)
+    );
+}
+
+/// Random short motions through a cluttered corner of the table, compared with a brute-force
+/// check by the robot model's own collision code at a tenth of the verifier's spacing: a state
+/// the brute force finds more than 6 mm deep in collision lies within one verifier step (5 mm
+/// of motion) of a state the verifier checks, so the verifier must report it; a collision the
+/// verifier reports more than 1 mm deep must be one the brute force sees.
+#[test]
+fn the_verifier_agrees_with_a_brute_force_dense_check() {
+    let f = fixture(
+        &table_scene(
+            [0.05, 0.05, 0.1],
+            r#"
+[[box]]
+name = "post"
+kind = "obstacle"
+size = [0.08, 0.08, 0.5]
+position = [0.9, -0.35, 0.95]
+"#,
+        ),
+        "(on block tray)",
+        "",
+    );
+    let task = &f.task;
+    let model = task.workspace.model();
+    // The brute force's world: the static bodies and the block where it rests.
+    let mut world = CollisionWorld::from_scene(&task.scene);
+    let block = &task.scene.objects[0];
+    world
+        .add(&block.name, block.shape(), block.world_from_object)
+        .unwrap();
+    let hand: Vec<usize> = model.hand_links().to_vec();
+    let mut s = FkState::new(model);
+    let mut prox = Vec::new();
+    let mut deepest = |q: &[f64]| -> f64 {
+        s.update(model, q);
+        proximities(model, &mut s, &world, 0.0, &mut prox);
+        prox.iter()
+            .filter(|p| matches!(p.other, robots::ProximityOther::World(_)))
+            .filter(|p| !hand.contains(&p.link))
+            .map(|p| -p.distance)
+            .fold(0.0, f64::max)
+    };
+    let base = lgp::plan::start_configuration(task);
+    let mut rng = 11_u64;
+    let mut next = || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    // One action whose target is far away, so that no contact is allowed (its switch fails,
+    // which is not what is compared).
+    let plan = actions(&[("pick", &["block", "table"])]);
+    let mut flagged = 0;
+    let mut clean = 0;
+    for _ in 0..30 {
+        let mut a = base.clone();
+        let mut b = base.clone();
+        for q in [&mut a, &mut b] {
+            q[0] = 0.1 + 0.3 * next();
+            q[1] = -0.4 + 0.5 * next();
+            q[2] = -0.4 + 0.8 * next();
+            for (j, l) in model.limits().iter().enumerate().skip(3) {
+                q[j] = l.lower + next() * (l.upper - l.lower);
+            }
+        }
+        let t = timed(task, &plan, vec![a, b], vec![0]);
+        let r = verify_plan(task, &plan, &t, &VerifyOptions::default());
+        // Brute force along the same points, 10 times finer than the verifier.
+        let mut worst: f64 = 0.0;
+        for w in t.points.windows(2) {
+            let steps = 400;
+            for i in 0..=steps {
+                let f = i as f64 / steps as f64;
+                let q: Vec<f64> = w[0]
+                    .iter()
+                    .zip(&w[1])
+                    .map(|(x, y)| x + f * (y - x))
+                    .collect();
+                worst = worst.max(deepest(&q));
+            }
+        }
+        let reported = r
+            .issues_of(IssueKind::Collision)
+            .filter(|i| !i.message.contains("self-collision"))
+            .map(|i| i.depth)
+            .fold(0.0, f64::max);
+        if worst > 0.006 {
+            assert!(
+                reported > 0.0,
+                "brute force {worst} m deep, verifier silent"
+            );
+        }
+        if reported > 0.001 {
+            assert!(worst > 0.0, "verifier {reported} m deep, brute force free");
+        }
+        if reported > 0.0 {
+            flagged += 1;
+        } else {
+            clean += 1;
+        }
+    }
+    // Both kinds of motion were compared.
+    assert!(flagged > 3 && clean > 3, "{flagged} flagged, {clean} clean");
+}
+
+#[test]
+fn malformed_plans_give_issues_not_panics() {
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let plan = pick_place();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    let good = clean_trajectory(&f.task, &c, &plan);
+    let options = VerifyOptions::default();
+    let mut cases: Vec<(Trajectory, Vec<PlanAction>, &str)> = Vec::new();
+    let mut t = good.clone();
+    t.joint_names[3] = "elbow".into();
+    cases.push((t, plan.clone(), "differ from the robot's"));
+    let mut t = good.clone();
+    t.points[3][4] = f64::NAN;
+    cases.push((t, plan.clone(), "point 3"));
+    cases.push((good.clone(), plan[..1].to_vec(), "2 phases for 1 actions"));
+    let mut t = good.clone();
+    t.phase_starts = vec![0, 100_000];
+    cases.push((t, plan.clone(), "past the last point"));
+    cases.push((
+        good.clone(),
+        actions(&[("pick", &["block", "table"]), ("stack", &["block", "tray"])]),
+        "'stack'",
+    ));
+    let mut t = good.clone();
+    t.points.clear();
+    cases.push((t, plan.clone(), "no points"));
+    for (t, plan, words) in &cases {
+        let r = verify_plan(&f.task, plan, t, &options);
+        assert!(!r.ok && !r.goal_holds);
+        assert!(
+            has(&r, IssueKind::Malformed, &[words]),
+            "{words}: {}",
+            describe(&r)
+        );
+    }
+    let bad = VerifyOptions {
+        max_step_m: 0.0,
+        ..options
+    };
+    let r = verify_plan(&f.task, &plan, &good, &bad);
+    assert!(
+        has(&r, IssueKind::Malformed, &["max_step_m"]),
+        "{}",
+        describe(&r)
+    );
 }
 
 #[test]
 fn picture_marks_a_colliding_stretch_in_red() {
-    let m = pr2();
-    let sc = scene(TABLE);
-    let world = CollisionWorld::from_scene(&sc);
-    let t = traj(
-        &m,
-        vec![at(&m, 0.0, 0.0, 0.0), at(&m, 3.0, 0.0, 0.0)],
-        vec![0],
-    );
-    let r = verify(&m, &world, &t, &[empty_phase()], &VerifyOptions::default());
-    assert!(!r.ok);
-    let svg = plan_svg(&sc, &t, Some(&r), "through the table");
+    let f = fixture(&table_scene([0.05, 0.05, 0.1], ""), "(on block tray)", "");
+    let plan = pick_place();
+    let c = clean(&f.task, 0.05, tray_point(0.05));
+    let good = clean_trajectory(&f.task, &c, &plan);
+    let r = verify_plan(&f.task, &plan, &good, &VerifyOptions::default());
+    let svg = plan_svg(&f.task.scene, &good, Some(&r), "clean");
     check_balanced(&svg);
-    let red = svg
-        .lines()
-        .filter(|l| l.contains("<polyline") && l.contains(r#"class="collision""#))
-        .count();
-    assert_eq!(red, 1, "{svg}");
-    // Without a report there is no red.
-    let plain = plan_svg(&sc, &t, None, "through the table");
-    check_balanced(&plain);
+    assert!(!svg.contains(r#"class="collision""#));
+    // Driving into the table.
+    let mut into = c.q0.clone();
+    into[0] = 1.1;
+    let t = timed(
+        &f.task,
+        &plan,
+        vec![c.q0.clone(), into, c.grasp.clone(), c.place.clone()],
+        vec![0, 2],
+    );
+    let r = verify_plan(&f.task, &plan, &t, &VerifyOptions::default());
+    assert!(!r.ok);
+    let svg = plan_svg(&f.task.scene, &t, Some(&r), "into the table");
+    check_balanced(&svg);
+    assert!(svg.contains(r#"class="collision""#), "{svg}");
+    let plain = plan_svg(&f.task.scene, &t, None, "into the table");
     assert!(!plain.contains(r#"class="collision""#));
 }
 
 #[test]
 fn picture_survives_degenerate_input() {
-    let sc = scene("name = \"empty\"\n");
+    let sc = Scene::from_toml_str("name = \"empty\"\n", "test").unwrap();
     let t = Trajectory {
         joint_names: vec![],
         points: vec![vec![], vec![f64::NAN, 1.0, 0.0]],
         phase_starts: vec![0],
+        ..Default::default()
     };
     let svg = plan_svg(&sc, &t, None, "");
     assert!(svg.starts_with("<svg"));
     check_balanced(&svg);
-    let dir = std::env::temp_dir().join(format!("lgp-svg-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("plan.svg");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("plan.svg");
     lgp::svg::write_plan_svg(&path, &sc, &t, None, "empty").unwrap();
     let text = std::fs::read_to_string(&path).unwrap();
     assert!(text.starts_with("<svg"));
-    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Every opened element is closed, in order.
+fn check_balanced(svg: &str) {
+    let mut stack: Vec<String> = Vec::new();
+    let mut rest = svg;
+    while let Some(i) = rest.find('<') {
+        rest = &rest[i + 1..];
+        let end = rest.find('>').expect("a tag ends");
+        let tag = &rest[..end];
+        rest = &rest[end + 1..];
+        if tag.starts_with('?') || tag.starts_with('!') {
+            continue;
+        }
+        if let Some(name) = tag.strip_prefix('/') {
+            assert_eq!(stack.pop().as_deref(), Some(name.trim()), "{svg}");
+        } else if !tag.ends_with('/') {
+            let name = tag.split_whitespace().next().unwrap_or("").to_string();
+            stack.push(name);
+        }
+    }
+    assert!(stack.is_empty(), "unclosed: {stack:?}");
+}
+
+#[test]
+fn a_real_plan_the_planner_verified_still_passes_here() {
+    // The planner's own output for the paper's scenario, checked again through the public
+    // entry point: what plan.json says was verified is what this verifier accepts.
+    let task = Task::load(&root().join("scenarios/pick_place.toml"), 2).unwrap();
+    let p = lgp::plan::plan(
+        &task,
+        None,
+        &lgp::plan::PlanOptions {
+            mode: lgp::search::Mode::Baseline,
+            ..Default::default()
+        },
+    );
+    assert!(p.success, "{:?}", p.failure);
+    let t = p.trajectory.as_ref().unwrap();
+    let r = verify_plan(&task, &p.actions, t, &VerifyOptions::default());
+    assert!(r.ok && r.goal_holds, "{}", describe(&r));
+    assert_eq!(r.final_objects, p.final_objects);
 }

@@ -12,7 +12,10 @@
   (0.158, 0.078, 0.8255) in base_footprint, rotated by pi about z (palm z up).
   The arm hangs off base_link; torso_lift_joint mimics arm_lift_joint (x 0.5) and carries only
   the torso shell and the head. The mobile base is not modelled as joints here: the planner
-  prepends a virtual x, y, yaw base. The hand is rigid (fingers fixed).
+  prepends a virtual x, y, yaw base. The hand is rigid (fingers fixed), its fingers standing open
+  at an 85 mm gap between them (the HSR opens to 135 mm): the hand approaches and leaves what it
+  grasps open, and closed fingers lie inside the open ones, so for collisions the open hand is
+  the conservative model.
 -->
 <robot name="hsr">
 
@@ -210,7 +213,7 @@
   <joint name="hand_l_finger_joint" type="fixed">
     <parent link="hand_palm_link"/>
     <child link="hand_l_finger_link"/>
-    <origin xyz="0 0.04 0" rpy="0 0 0"/>
+    <origin xyz="0 0.0525 0" rpy="0 0 0"/>
   </joint>
   <link name="hand_l_finger_link">
     <inertial>
@@ -231,7 +234,7 @@
   <joint name="hand_r_finger_joint" type="fixed">
     <parent link="hand_palm_link"/>
     <child link="hand_r_finger_link"/>
-    <origin xyz="0 -0.04 0" rpy="0 0 0"/>
+    <origin xyz="0 -0.0525 0" rpy="0 0 0"/>
   </joint>
   <link name="hand_r_finger_link">
     <inertial>

@@ -11,7 +11,11 @@
   At the zero configuration the arms point straight ahead along +x and r_gripper_tool_frame
   is at (0.951, -0.188, 0.790675) in base_footprint, with identity rotation.
   The mobile base is not modelled as joints here: the planner prepends a virtual x, y, yaw base.
-  The grippers are rigid (fingers fixed). Casters, laser and sensors are not modelled.
+  The grippers are rigid (fingers fixed). The right (planning) gripper's fingers stand open at
+  an 85 mm gap between them (the PR2 opens to 90 mm): the hand approaches and leaves what it
+  grasps open, and closed fingers lie inside the open ones, so for collisions the open hand is
+  the conservative model. The tucked left gripper stays as it was. Casters, laser and sensors
+  are not modelled.
 -->
 <robot name="pr2">
 
@@ -338,7 +342,7 @@
   <joint name="r_gripper_l_finger_joint" type="fixed">
     <parent link="r_gripper_palm_link"/>
     <child link="r_gripper_l_finger_link"/>
-    <origin xyz="0.08 0.03 0" rpy="0 0 0"/>
+    <origin xyz="0.08 0.0525 0" rpy="0 0 0"/>
   </joint>
   <link name="r_gripper_l_finger_link">
     <inertial>
@@ -359,7 +363,7 @@
   <joint name="r_gripper_r_finger_joint" type="fixed">
     <parent link="r_gripper_palm_link"/>
     <child link="r_gripper_r_finger_link"/>
-    <origin xyz="0.08 -0.03 0" rpy="0 0 0"/>
+    <origin xyz="0.08 -0.0525 0" rpy="0 0 0"/>
   </joint>
   <link name="r_gripper_r_finger_link">
     <inertial>

@@ -37,6 +37,8 @@ pub(crate) struct LinkGeometry {
     pub(crate) frame: usize,
     /// Pose of the parry shape in the frame (includes the axis convention fix).
     pub(crate) frame_from_shape: Isometry3<f64>,
+    /// Pose of the declared shape in the frame (the URDF `<collision>` origin, folded).
+    pub(crate) frame_from_geometry: Isometry3<f64>,
     pub(crate) shape: Shape,
     pub(crate) parry: SharedShape,
 }
@@ -60,6 +62,7 @@ impl LinkGeometry {
             link,
             frame,
             frame_from_shape: frame_from_geom * local,
+            frame_from_geometry: frame_from_geom,
             shape,
             parry,
         }

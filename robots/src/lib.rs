@@ -28,6 +28,7 @@ pub mod error;
 pub mod geometry;
 pub mod ik;
 pub mod kinematics;
+pub mod limits;
 pub mod model;
 pub mod scene;
 
@@ -36,5 +37,6 @@ pub use error::RobotError;
 pub use geometry::Shape;
 pub use ik::{IkFailure, IkOptions, IkSolution, IkSolver};
 pub use kinematics::FkState;
-pub use model::{JointKind, JointLimit, LoadOptions, RobotModel};
+pub use limits::MotionLimits;
+pub use model::{JointKind, JointLimit, LinkShape, LoadOptions, RobotModel};
 pub use scene::Scene;

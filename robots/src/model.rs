@@ -18,7 +18,8 @@
 //! bounded: it wraps, and [`RobotModel::difference`] takes it on the circle.
 //!
 //! Ignored URDF fields: inertials, visuals, transmissions, gazebo tags, calibration, dynamics,
-//! safety-controller soft limits, velocity and effort limits.
+//! safety-controller soft limits and effort limits. Velocity limits feed the motion limits
+//! ([`crate::limits`]), not the geometry.
 
 use std::collections::{HashMap, HashSet};
 use std::f64::consts::PI;
@@ -30,6 +31,7 @@ use serde::Deserialize;
 use crate::collision::{self, LinkGeometry};
 use crate::error::RobotError;
 use crate::geometry::{Shape, hash_isometry};
+use crate::limits::{LimitsToml, MotionLimits};
 
 /// Number of virtual base joints at the front of `q`.
 pub const BASE_DOF: usize = 3;
@@ -110,6 +112,19 @@ pub struct LinkInfo {
     pub parent: Option<usize>,
 }
 
+/// One collision geometry of a link ([`RobotModel::link_shapes`]).
+#[derive(Debug, Clone, Copy)]
+pub struct LinkShape<'a> {
+    /// Link index ([`RobotModel::links`]).
+    pub link: usize,
+    /// Frame the link rides on.
+    pub frame: usize,
+    /// Pose of the shape in that frame.
+    pub frame_from_geometry: Isometry3<f64>,
+    /// The shape.
+    pub shape: &'a Shape,
+}
+
 /// Options that override robot.toml when loading.
 #[derive(Debug, Clone, Default)]
 pub struct LoadOptions {
@@ -133,6 +148,8 @@ pub struct RobotModel {
     pub(crate) self_pairs: Vec<(usize, usize)>,
     pub(crate) fixed_values: Vec<(String, f64)>,
     pub(crate) warnings: Vec<String>,
+    pub(crate) motion: MotionLimits,
+    pub(crate) hand_links: Vec<usize>,
 }
 
 #[derive(Debug, Deserialize, Default)]
@@ -151,6 +168,19 @@ struct RobotToml {
     collision: CollisionToml,
     #[serde(default)]
     ik: IkToml,
+    #[serde(default)]
+    limits: LimitsToml,
+    #[serde(default)]
+    grasp: GraspToml,
+}
+
+/// robot.toml `[grasp]`.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct GraspToml {
+    /// The links that may touch what the hand grasps (fingers, palm). Default: the links rigidly
+    /// attached to the end-effector link's frame.
+    hand_links: Option<Vec<String>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -870,6 +900,26 @@ impl RobotModel {
                 self_pairs.push((ga, gb));
             }
         }
+        let urdf_velocity: HashMap<&str, f64> = robot
+            .joints
+            .iter()
+            .map(|j| (j.name.as_str(), j.limit.velocity))
+            .collect();
+        let driven: Vec<crate::limits::Driven<'_>> = joints
+            .iter()
+            .map(|j| crate::limits::Driven {
+                name: j.name.as_str(),
+                var: j.var,
+                scale: j.scale,
+                urdf_velocity: urdf_velocity.get(j.name.as_str()).copied().unwrap_or(0.0),
+            })
+            .collect();
+        let motion = config
+            .limits
+            .resolve(&joint_names, &driven, &mut warnings)
+            .map_err(|m| invalid(&cfg_path, "[limits]".into(), m))?;
+        let hand_links = hand_links(&config.grasp, &links, ee)
+            .map_err(|m| invalid(&cfg_path, "[grasp] hand_links".into(), m))?;
         let name = config.name.clone().unwrap_or_else(|| robot.name.clone());
         let mut model = RobotModel {
             name,
@@ -884,6 +934,8 @@ impl RobotModel {
             self_pairs,
             fixed_values,
             warnings,
+            motion,
+            hand_links,
         };
         model.drop_pairs_colliding_at_rest();
         for w in &model.warnings {
@@ -965,6 +1017,37 @@ impl RobotModel {
     pub fn geometry_count(&self) -> usize {
         self.geometries.len()
     }
+    /// How fast the planning joints and the base may move ([`crate::limits`]).
+    pub fn motion_limits(&self) -> &MotionLimits {
+        &self.motion
+    }
+
+    /// The links that may touch what the hand grasps (robot.toml `[grasp] hand_links`; by
+    /// default the links rigidly attached to the end-effector link's frame), as link indices.
+    pub fn hand_links(&self) -> &[usize] {
+        &self.hand_links
+    }
+
+    /// Every collision geometry as declared: its link, the frame it rides on (see
+    /// [`crate::FkState::frame`]), its pose in that frame and its shape. For checkers that
+    /// build their own collision queries.
+    pub fn link_shapes(&self) -> impl Iterator<Item = LinkShape<'_>> + '_ {
+        self.geometries.iter().map(|g| LinkShape {
+            link: g.link,
+            frame: g.frame,
+            frame_from_geometry: g.frame_from_geometry,
+            shape: &g.shape,
+        })
+    }
+
+    /// The geometry pairs checked for self-collision, as indices into
+    /// [`RobotModel::link_shapes`]: geometries on links that can move relative to each other,
+    /// minus parent and child links, robot.toml's `skip_pairs` and the pairs touching at the
+    /// rest posture.
+    pub fn self_collision_geometry_pairs(&self) -> &[(usize, usize)] {
+        &self.self_pairs
+    }
+
     /// Self-collision pairs that are checked, as link-name pairs.
     pub fn self_collision_pairs(&self) -> Vec<(&str, &str)> {
         self.self_pairs
@@ -1070,6 +1153,33 @@ impl RobotModel {
 impl RobotToml {
     fn mesh_search(&self) -> &[PathBuf] {
         &self.collision.mesh_search_path
+    }
+}
+
+/// The hand links of `grasp` as link indices: the named ones, or by default every link on the
+/// end-effector link's frame (fixed to it after folding).
+fn hand_links(grasp: &GraspToml, links: &[LinkInfo], ee: usize) -> Result<Vec<usize>, String> {
+    match &grasp.hand_links {
+        Some(names) => {
+            if names.is_empty() {
+                return Err("is empty: name the fingers and the palm".to_string());
+            }
+            names
+                .iter()
+                .map(|n| {
+                    links
+                        .iter()
+                        .position(|l| &l.name == n)
+                        .ok_or_else(|| format!("names '{n}', which is not a link of the URDF"))
+                })
+                .collect()
+        }
+        None => {
+            let frame = links[ee].frame;
+            Ok((0..links.len())
+                .filter(|&l| links[l].frame == frame)
+                .collect())
+        }
     }
 }
 

@@ -235,6 +235,10 @@ pub struct Cabinet {
     pub drawer: Drawer,
 }
 
+/// Thickness of a drawer's bottom and walls, metres: a drawer is an open box this thick inside
+/// its outer box ([`Drawer::parts`]).
+pub const DRAWER_WALL: f64 = 0.015;
+
 /// A drawer that slides along a fixed world direction.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Drawer {
@@ -277,6 +281,65 @@ impl Drawer {
     /// Pose of the knob's centre at `opening` (clamped to `[0, travel]`).
     pub fn world_from_knob(&self, opening: f64) -> Isometry3<f64> {
         self.world_from_drawer(opening) * self.knob.drawer_from_knob
+    }
+
+    /// The drawer as an open box at `opening` (clamped to `[0, travel]`): its bottom and four
+    /// walls, each [`DRAWER_WALL`] thick inside the outer box, named `<drawer> bottom`,
+    /// `<drawer> +x wall`, `-x wall`, `+y wall`, `-y wall` (drawer-frame sides), so objects can
+    /// lie inside it. The knob is not included ([`Drawer::world_from_knob`]).
+    pub fn parts(&self, opening: f64) -> Vec<StaticBody> {
+        let pose = self.world_from_drawer(opening);
+        let h = 0.5 * self.size;
+        let t = 0.5 * DRAWER_WALL;
+        let boxed = |name: &str, half: Vector3<f64>, at: Vector3<f64>| StaticBody {
+            name: format!("{} {name}", self.name),
+            shape: Shape::Box { half_extents: half },
+            world_from_body: pose
+                * Isometry3::from_parts(Translation3::from(at), UnitQuaternion::identity()),
+        };
+        vec![
+            boxed(
+                "bottom",
+                Vector3::new(h.x, h.y, t),
+                Vector3::new(0.0, 0.0, -h.z + t),
+            ),
+            boxed(
+                "+x wall",
+                Vector3::new(t, h.y, h.z),
+                Vector3::new(h.x - t, 0.0, 0.0),
+            ),
+            boxed(
+                "-x wall",
+                Vector3::new(t, h.y, h.z),
+                Vector3::new(-h.x + t, 0.0, 0.0),
+            ),
+            boxed(
+                "+y wall",
+                Vector3::new(h.x - DRAWER_WALL, t, h.z),
+                Vector3::new(0.0, h.y - t, 0.0),
+            ),
+            boxed(
+                "-y wall",
+                Vector3::new(h.x - DRAWER_WALL, t, h.z),
+                Vector3::new(0.0, -h.y + t, 0.0),
+            ),
+        ]
+    }
+
+    /// The knob's box at `opening`.
+    pub fn knob_body(&self, opening: f64) -> StaticBody {
+        StaticBody {
+            name: self.knob.name.clone(),
+            shape: Shape::Box {
+                half_extents: 0.5 * self.knob.size,
+            },
+            world_from_body: self.world_from_knob(opening),
+        }
+    }
+
+    /// Inner height of the drawer (from the top of its bottom to its rim), metres.
+    pub fn inner_height(&self) -> f64 {
+        self.size.z - DRAWER_WALL
     }
 
     /// The drawer box and the knob box at `opening` (clamped to `[0, travel]`), in this order.

@@ -9,7 +9,7 @@ use robots::collision::{
 use robots::{FkState, JointKind, RobotModel};
 
 use super::sqp::Rows;
-use crate::trajectory::PhaseGeometry;
+use crate::trajectory::{PhaseGeometry, TouchAt};
 
 /// The carried object: its shape rigidly attached to the end effector.
 #[derive(Debug, Clone)]
@@ -29,7 +29,13 @@ pub(crate) struct PhaseScene {
     pub(crate) world: CollisionWorld,
     /// The carried object, if any.
     pub(crate) carried: Option<Carried>,
+    /// Hand-link pairs with a placed body they may touch ([`PhaseGeometry::touch`]): the pair
+    /// (its requirement [`TOUCHING`]), near which end, over how much end-effector travel.
+    touch: Vec<(Relaxed, TouchAt, f64)>,
 }
+
+/// The requirement of a pair that may touch: far below any penetration, so it never binds.
+pub(crate) const TOUCHING: f64 = -1.0;
 
 impl PhaseScene {
     /// Builds the scene of a phase; `Err` names an invalid placed body or attachment.
@@ -67,7 +73,53 @@ impl PhaseScene {
                 })
             }
         };
-        Ok(PhaseScene { world: w, carried })
+        let static_bodies = world.len();
+        let mut touch = Vec::new();
+        for t in &geometry.touch {
+            let Some(i) = geometry.placed.iter().position(|p| p.name == t.body) else {
+                return Err(format!(
+                    "touch names '{}', which is not a placed body",
+                    t.body
+                ));
+            };
+            for &link in model.hand_links() {
+                touch.push((
+                    Relaxed {
+                        link,
+                        other: ProximityOther::World(static_bodies + i),
+                        required: TOUCHING,
+                    },
+                    t.at,
+                    t.travel,
+                ));
+            }
+        }
+        Ok(PhaseScene {
+            world: w,
+            carried,
+            touch,
+        })
+    }
+
+    /// Whether the pair may touch somewhere along the phase ([`PhaseScene::touching`] says
+    /// where).
+    pub(crate) fn may_touch(&self, link: usize, other: ProximityOther) -> bool {
+        self.touch
+            .iter()
+            .any(|(r, ..)| r.link == link && r.other == other)
+    }
+
+    /// The pairs that may touch `from_start` metres of end-effector travel after the phase's
+    /// start and `to_end` before its end.
+    pub(crate) fn touching(&self, from_start: f64, to_end: f64) -> Vec<Relaxed> {
+        self.touch
+            .iter()
+            .filter(|(_, at, travel)| match at {
+                TouchAt::End => to_end <= *travel,
+                TouchAt::Start => from_start <= *travel,
+            })
+            .map(|(r, ..)| *r)
+            .collect()
     }
 }
 
@@ -504,6 +556,7 @@ mod tests {
                     world_from_body: Isometry3::translation(1.2, -0.2, 0.7),
                 }],
                 attached: None,
+                touch: Vec::new(),
             },
             &m,
         )
@@ -585,6 +638,7 @@ mod tests {
                     },
                     ee_from_object: Isometry3::translation(0.02, 0.0, -0.01),
                 }),
+                touch: Vec::new(),
             },
             &m,
         )
@@ -650,6 +704,7 @@ mod tests {
                         shape,
                         ee_from_object,
                     }),
+                    touch: Vec::new(),
                 },
                 &m,
             )

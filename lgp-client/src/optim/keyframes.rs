@@ -207,13 +207,15 @@ fn final_check(
             l.lower, l.upper
         ));
     }
-    if let Some(c) = collider.robot_collision(scene, q, &[], 0.0) {
+    // What the hand closes round here it may touch.
+    let touching = scene.touching(f64::INFINITY, 0.0);
+    if let Some(c) = collider.robot_collision(scene, q, &touching, 0.0) {
         return Err(format!("{} ({:.3} m)", c.pair, c.distance));
     }
     let within = options.margin + options.band;
-    let worst = collider.worst_robot(scene, q, within, options.margin, &[]);
+    let worst = collider.worst_robot(scene, q, within, options.margin, &touching);
     if let Some(c) = &worst
-        && c.distance < options.margin - options.clearance_tolerance
+        && c.distance < c.required - options.clearance_tolerance
     {
         return Err(format!(
             "{} ({:.3} m, below the margin of {:.3} m)",
@@ -252,7 +254,16 @@ fn polish(problem: &KeyframeProblem<'_>, configurations: &mut [Vec<f64>], option
 fn restore(problem: &KeyframeProblem<'_>, k: usize, q: &mut Vec<f64>, options: &OptimOptions) {
     let model = problem.model;
     let kf = &problem.keyframes[k];
-    let Ok(world) = crate::trajectory::world_with(problem.world, &kf.geometry.placed) else {
+    // The hand may touch what it closes round: IK, which cannot tell links apart, leaves it
+    // out (the final check holds every other link clear of it).
+    let placed: Vec<_> = kf
+        .geometry
+        .placed
+        .iter()
+        .filter(|p| !kf.geometry.touch.iter().any(|t| t.body == p.name))
+        .cloned()
+        .collect();
+    let Ok(world) = crate::trajectory::world_with(problem.world, &placed) else {
         return;
     };
     let opts = IkOptions {
@@ -400,12 +411,13 @@ impl Nlp for KeyframeNlp<'_> {
         rows.clear();
         let model = self.model;
         let n = model.dof();
-        let need = Need {
-            margin: self.margin,
-            band: self.band,
-            relax: &[],
-        };
         for (k, (kf, scene)) in self.keyframes.iter().zip(self.scenes).enumerate() {
+            let touching = scene.touching(f64::INFINITY, 0.0);
+            let need = Need {
+                margin: self.margin,
+                band: self.band,
+                relax: &touching,
+            };
             let q = &x[k * n..(k + 1) * n];
             let col0 = k * n;
             self.state.update(model, q);

@@ -155,6 +155,9 @@ pub struct OptimOptions {
     pub contact_ramp: f64,
     /// Path: solve phases on parallel threads (default true).
     pub parallel: bool,
+    /// Both: past this instant every SQP stops where it is (the plan's time bound; default
+    /// none).
+    pub deadline: Option<std::time::Instant>,
 }
 
 impl Default for OptimOptions {
@@ -183,6 +186,7 @@ impl Default for OptimOptions {
             acceleration_weight: 0.01,
             contact_ramp: 0.25,
             parallel: true,
+            deadline: None,
         }
     }
 }

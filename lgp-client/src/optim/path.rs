@@ -342,6 +342,7 @@ fn assemble(model: &RobotModel, start: &[f64], phases: Vec<Vec<Vec<f64>>>) -> Tr
         joint_names: model.joint_names().to_vec(),
         points,
         phase_starts,
+        ..Default::default()
     }
 }
 
@@ -398,6 +399,40 @@ fn relax_at(ends: &Ends, s: f64, margin: f64, rho: f64) -> Vec<Relaxed> {
         .collect()
 }
 
+/// End-effector travel along a phase's points, for where the hand may touch what it grasps or
+/// lets go of ([`PhaseScene::touching`]).
+struct Travel {
+    /// Cumulative travel at each point, metres.
+    cum: Vec<f64>,
+}
+
+impl Travel {
+    fn of(collider: &mut Collider<'_>, points: &[Vec<f64>]) -> Travel {
+        let model = collider.model();
+        let mut cum = Vec::with_capacity(points.len());
+        let mut prev: Option<nalgebra::Point3<f64>> = None;
+        let mut total = 0.0;
+        for q in points {
+            let p = collider.state_at(q).ee_position(model);
+            if let Some(a) = prev {
+                total += (p - a).norm();
+            }
+            cum.push(total);
+            prev = Some(p);
+        }
+        Travel { cum }
+    }
+
+    /// The touching pairs of `scene` at fraction `f` of segment `t`.
+    fn touching(&self, scene: &PhaseScene, t: usize, f: f64) -> Vec<Relaxed> {
+        let total = self.cum.last().copied().unwrap_or(0.0);
+        let a = self.cum.get(t).copied().unwrap_or(total);
+        let b = self.cum.get(t + 1).copied().unwrap_or(a);
+        let at = a + f * (b - a);
+        scene.touching(at, total - at)
+    }
+}
+
 /// Measures what the phase's ends touch.
 fn measure_ends(
     collider: &mut Collider<'_>,
@@ -411,10 +446,18 @@ fn measure_ends(
         collider.object_clearances(scene, first, margin, &mut ends.object.0);
         collider.object_clearances(scene, last, margin, &mut ends.object.1);
     }
+    // The hand's contacts with what it grasps or lets go of are allowed where the geometry
+    // says ([`Travel`]), not ramped from the ends.
     for (link, other, d) in collider.contacts(scene, first, margin) {
-        ends.contacts.push((link, other, d, f64::INFINITY));
+        if !scene.may_touch(link, other) {
+            ends.contacts.push((link, other, d, f64::INFINITY));
+        }
     }
-    for (link, other, d) in collider.contacts(scene, last, margin) {
+    for (link, other, d) in collider
+        .contacts(scene, last, margin)
+        .into_iter()
+        .filter(|(link, other, _)| !scene.may_touch(*link, *other))
+    {
         match ends
             .contacts
             .iter_mut()
@@ -450,13 +493,14 @@ fn solve_phase(
     let mut round = 0;
     let mut previous = None;
     loop {
+        let travel = Travel::of(collider, &points);
         if steps >= 2 {
             let mut nlp = PhaseNlp::new(
                 model,
                 collider.clone(),
                 scene,
                 &points,
-                &ends,
+                (&ends, &travel),
                 &checkpoints,
                 options,
             );
@@ -475,7 +519,8 @@ fn solve_phase(
                 points[t + 1].copy_from_slice(q);
             }
         }
-        let check = check_phase(collider, scene, &points, &ends, options);
+        let travel = Travel::of(collider, &points);
+        let check = check_phase(collider, scene, &points, (&ends, &travel), options);
         tracing::debug!(
             phase,
             round,
@@ -491,7 +536,10 @@ fn solve_phase(
         let stalled = previous.is_some_and(|p: f64| {
             contact.deficit() > STALLED_DEPTH && contact.deficit() > STALLED_RATIO * p
         });
-        if round >= options.max_refinements || steps < 2 || stalled {
+        let late = options
+            .deadline
+            .is_some_and(|d| std::time::Instant::now() >= d);
+        if round >= options.max_refinements || steps < 2 || stalled || late {
             let reason = if contact.required > 0.0 && contact.distance >= 0.0 {
                 format!(
                     "{} ({:.3} m, below the margin of {:.3} m)",
@@ -541,7 +589,7 @@ fn check_phase(
     collider: &mut Collider<'_>,
     scene: &PhaseScene,
     points: &[Vec<f64>],
-    ends: &Ends,
+    (ends, travel): (&Ends, &Travel),
     options: &OptimOptions,
 ) -> PhaseCheck {
     let model = collider.model();
@@ -563,7 +611,8 @@ fn check_phase(
     };
     let mut scratch = Vec::new();
     for (t, q) in points.iter().enumerate().take(steps).skip(1) {
-        let relax = relax_at(ends, t as f64 / steps as f64, margin, options.contact_ramp);
+        let mut relax = relax_at(ends, t as f64 / steps as f64, margin, options.contact_ramp);
+        relax.extend(travel.touching(scene, t, 0.0));
         if let Some(c) = collider.worst_robot(scene, q, margin, margin, &relax) {
             consider(t, c, tol);
         }
@@ -589,7 +638,8 @@ fn check_phase(
             let q = lerp(&seg[0], &seg[1], f);
             let step = if 2 * i < m { t } else { t + 1 };
             let s = (t as f64 + f) / steps as f64;
-            let relax = relax_at(ends, s, margin, options.contact_ramp);
+            let mut relax = relax_at(ends, s, margin, options.contact_ramp);
+            relax.extend(travel.touching(scene, t, f));
             let mut bad = false;
             if let Some(c) = collider.robot_collision(scene, &q, &relax, tol) {
                 bad |= consider(step, c, 0.0);
@@ -681,7 +731,7 @@ impl<'a> PhaseNlp<'a> {
         collider: Collider<'a>,
         scene: &'a PhaseScene,
         points: &[Vec<f64>],
-        ends: &Ends,
+        (ends, travel): (&Ends, &Travel),
         checkpoints: &[(usize, f64)],
         options: &OptimOptions,
     ) -> PhaseNlp<'a> {
@@ -736,13 +786,22 @@ impl<'a> PhaseNlp<'a> {
         } else {
             Vec::new()
         };
-        let relax_of = |s: f64| relax_at(ends, s, options.margin, options.contact_ramp);
-        let relax = (1..steps).map(|t| relax_of(t as f64 / tf)).collect();
+        let relax_of = |t: usize, f: f64| {
+            let mut r = relax_at(
+                ends,
+                (t as f64 + f) / tf,
+                options.margin,
+                options.contact_ramp,
+            );
+            r.extend(travel.touching(scene, t, f));
+            r
+        };
+        let relax = (1..steps).map(|t| relax_of(t, 0.0)).collect();
         let checkpoints = checkpoints
             .iter()
             .map(|&(t, f)| {
                 let s = (t as f64 + f) / tf;
-                (t, f, bounds_at(s), relax_of(s))
+                (t, f, bounds_at(s), relax_of(t, f))
             })
             .collect();
         PhaseNlp {

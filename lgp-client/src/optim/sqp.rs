@@ -193,6 +193,14 @@ pub(crate) fn solve(nlp: &mut dyn Nlp, x0: &[f64], options: &OptimOptions) -> Sq
     let mut x_new = vec![0.0; n];
     let mut iterations = 0;
     while iterations < options.max_iterations && radius >= options.min_trust_radius {
+        // Past the caller's deadline the SQP stops where it is (the caller's check then
+        // rejects what is not yet feasible).
+        if options
+            .deadline
+            .is_some_and(|d| std::time::Instant::now() >= d)
+        {
+            break;
+        }
         iterations += 1;
         nlp.cost().hess_times(&x, &mut grad);
         for (g, c) in grad.iter_mut().zip(&nlp.cost().c) {

@@ -1,0 +1,220 @@
+//! The verifier's own collision geometry: shapes at world poses with their bounding boxes, the
+//! robot's link geometries placed by forward kinematics, and the queries on them (parry's
+//! intersection test, then its contact query for the depth). Nothing here is shared with the
+//! planner's collision model.
+
+use nalgebra::Isometry3;
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::Pose;
+use parry3d_f64::query;
+use parry3d_f64::shape::SharedShape;
+use robots::geometry::to_pose;
+use robots::{FkState, RobotModel, Shape};
+
+/// A shape at a world pose.
+#[derive(Clone)]
+pub(super) struct Solid {
+    /// What it is (a body, an object, a drawer part).
+    pub(super) name: String,
+    /// The declared shape.
+    pub(super) shape: Shape,
+    parry: SharedShape,
+    /// Pose of the parry shape in the declared shape's frame.
+    local: Isometry3<f64>,
+    /// World pose of the declared shape.
+    pub(super) pose: Isometry3<f64>,
+    placed: Pose,
+    aabb: Aabb,
+}
+
+impl std::fmt::Debug for Solid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Solid")
+            .field("name", &self.name)
+            .field("pose", &self.pose)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Solid {
+    /// `shape` named `name` at `pose`.
+    ///
+    /// # Errors
+    /// An invalid shape (non-positive sizes, a degenerate hull) or a non-finite pose.
+    pub(super) fn new(name: &str, shape: &Shape, pose: Isometry3<f64>) -> Result<Solid, String> {
+        shape.validate().map_err(|e| format!("'{name}': {e}"))?;
+        let (parry, local) = shape
+            .to_parry()
+            .ok_or_else(|| format!("'{name}': degenerate shape"))?;
+        let mut s = Solid {
+            name: name.to_string(),
+            shape: shape.clone(),
+            parry,
+            local,
+            pose,
+            placed: Pose::IDENTITY,
+            aabb: Aabb::new_invalid(),
+        };
+        s.set_pose(pose)?;
+        Ok(s)
+    }
+
+    /// Moves the solid to `pose`.
+    ///
+    /// # Errors
+    /// A non-finite pose.
+    pub(super) fn set_pose(&mut self, pose: Isometry3<f64>) -> Result<(), String> {
+        let t = pose.translation.vector;
+        let r = pose.rotation.coords;
+        if !t.iter().chain(r.iter()).all(|v| v.is_finite()) {
+            return Err(format!("'{}': pose is not finite", self.name));
+        }
+        self.pose = pose;
+        self.placed = to_pose(&(pose * self.local));
+        self.aabb = self.parry.compute_aabb(&self.placed);
+        Ok(())
+    }
+
+    /// The parry shape and its world pose, for casts.
+    pub(super) fn parry(&self) -> (&SharedShape, &Pose) {
+        (&self.parry, &self.placed)
+    }
+
+    /// Lowest and highest z of its bounding box.
+    pub(super) fn z_range(&self) -> (f64, f64) {
+        (self.aabb.mins.z, self.aabb.maxs.z)
+    }
+}
+
+/// Whether two boxes overlap.
+fn boxes_overlap(a: &Aabb, b: &Aabb) -> bool {
+    a.mins.x <= b.maxs.x
+        && b.mins.x <= a.maxs.x
+        && a.mins.y <= b.maxs.y
+        && b.mins.y <= a.maxs.y
+        && a.mins.z <= b.maxs.z
+        && b.mins.z <= a.maxs.z
+}
+
+/// How deep two shapes interpenetrate (metres, `>= 0`) when they intersect, `None` when they do
+/// not. A query parry cannot answer counts as intersecting at depth 0, never as free.
+fn depth(pa: &Pose, ga: &SharedShape, pb: &Pose, gb: &SharedShape) -> Option<f64> {
+    match query::intersection_test(pa, &**ga, pb, &**gb) {
+        Ok(r) if !r.intersecting => None,
+        Ok(_) | Err(_) => Some(match query::contact(pa, &**ga, pb, &**gb, 0.0) {
+            Ok(Some(c)) => (-c.dist).max(0.0),
+            _ => 0.0,
+        }),
+    }
+}
+
+/// [`depth`] of two solids, after their bounding boxes.
+pub(super) fn penetration(a: &Solid, b: &Solid) -> Option<f64> {
+    if !boxes_overlap(&a.aabb, &b.aabb) {
+        return None;
+    }
+    depth(&a.placed, &a.parry, &b.placed, &b.parry)
+}
+
+/// The robot's link geometries, placed by forward kinematics.
+pub(super) struct RobotSolids {
+    /// Per geometry: its link, frame, pose in the frame (parry shape's), parry shape.
+    geoms: Vec<(usize, usize, Isometry3<f64>, SharedShape)>,
+    placed: Vec<Pose>,
+    aabbs: Vec<Aabb>,
+    /// Geometry pairs checked for self-collision.
+    self_pairs: Vec<(usize, usize)>,
+}
+
+impl std::fmt::Debug for RobotSolids {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RobotSolids")
+            .field("geometries", &self.geoms.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl RobotSolids {
+    /// The geometries of `model` (a degenerate one is left out, as the robot model does).
+    pub(super) fn new(model: &RobotModel) -> RobotSolids {
+        let mut geoms = Vec::new();
+        let mut index = Vec::new();
+        for g in model.link_shapes() {
+            if let Some((parry, local)) = g.shape.to_parry() {
+                index.push(Some(geoms.len()));
+                geoms.push((g.link, g.frame, g.frame_from_geometry * local, parry));
+            } else {
+                index.push(None);
+            }
+        }
+        let self_pairs = model
+            .self_collision_geometry_pairs()
+            .iter()
+            .filter_map(|&(a, b)| Some((index.get(a).copied()??, index.get(b).copied()??)))
+            .collect();
+        let n = geoms.len();
+        RobotSolids {
+            geoms,
+            placed: vec![Pose::IDENTITY; n],
+            aabbs: vec![Aabb::new_invalid(); n],
+            self_pairs,
+        }
+    }
+
+    /// Places every geometry for the configuration `state` holds.
+    pub(super) fn update(&mut self, state: &FkState) {
+        for (i, (_, frame, frame_from_shape, parry)) in self.geoms.iter().enumerate() {
+            let pose = to_pose(&(state.frame(*frame) * frame_from_shape));
+            self.aabbs[i] = parry.compute_aabb(&pose);
+            self.placed[i] = pose;
+        }
+    }
+
+    /// Every link touching `solid`, with the depth, deepest per link.
+    pub(super) fn touching(&self, solid: &Solid, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        for (i, (link, _, _, parry)) in self.geoms.iter().enumerate() {
+            if !boxes_overlap(&self.aabbs[i], &solid.aabb) {
+                continue;
+            }
+            if let Some(d) = depth(&self.placed[i], parry, &solid.placed, &solid.parry) {
+                match out.iter_mut().find(|(l, _)| l == link) {
+                    Some(e) => e.1 = e.1.max(d),
+                    None => out.push((*link, d)),
+                }
+            }
+        }
+    }
+
+    /// Every pair of links in self-collision, with the depth (lower link index first).
+    pub(super) fn self_contacts(&self, out: &mut Vec<(usize, usize, f64)>) {
+        out.clear();
+        for &(a, b) in &self.self_pairs {
+            if !boxes_overlap(&self.aabbs[a], &self.aabbs[b]) {
+                continue;
+            }
+            let (ga, gb) = (&self.geoms[a], &self.geoms[b]);
+            if let Some(d) = depth(&self.placed[a], &ga.3, &self.placed[b], &gb.3) {
+                let (la, lb) = (ga.0.min(gb.0), ga.0.max(gb.0));
+                match out.iter_mut().find(|e| e.0 == la && e.1 == lb) {
+                    Some(e) => e.2 = e.2.max(d),
+                    None => out.push((la, lb, d)),
+                }
+            }
+        }
+    }
+}
+
+/// How far `solid` falls straight down before it touches `other`, metres (`Some(0)` when they
+/// already touch), `None` when it would pass beside it.
+pub(super) fn fall_onto(solid: &Solid, other: &Solid, max: f64) -> Option<f64> {
+    let (g1, p1) = solid.parry();
+    let (g2, p2) = other.parry();
+    let options = query::ShapeCastOptions::with_max_time_of_impact(max);
+    let down = parry3d_f64::math::Vector::new(0.0, 0.0, -1.0);
+    let zero = parry3d_f64::math::Vector::new(0.0, 0.0, 0.0);
+    match query::cast_shapes(p1, down, &**g1, p2, zero, &**g2, options) {
+        Ok(Some(hit)) => Some(hit.time_of_impact.max(0.0)),
+        _ => None,
+    }
+}
