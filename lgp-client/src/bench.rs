@@ -195,7 +195,8 @@ pub struct Row {
     pub expanded: usize,
     /// Candidates the geometric levels tried: keyframe optimisations.
     pub candidates_tried: usize,
-    /// Candidates whose keyframes were solved and whose full path was optimised (level 3).
+    /// Full-path optimisations run (level 3), one per attempt that reached it (restarts and
+    /// fresh stances count again).
     pub path_optimisations: usize,
     /// Candidate retries with a fresh stance for a failing keyframe.
     pub restarts: usize,

@@ -65,10 +65,12 @@ pub fn inner_height(drawer: &Drawer) -> f64 {
     drawer.inner_height()
 }
 
-/// Where an object of half height `half_z` is released for the `slot`-th drop into the drawer
-/// at `opening`: over the middle of the part of the interior that has come out of the cabinet
-/// (the last `opening` metres towards the front), slots spread across the drawer from its
-/// centre line, its bottom [`DROP_HEIGHT`] above the rim.
+/// Where an object of half height `half_z` and footprint diagonal `diagonal` is released for
+/// the `slot`-th drop into the drawer at `opening`: over the middle of the part of the interior
+/// that has come out of the cabinet (the last `opening` metres towards the front), slots spread
+/// across the drawer from its centre line [`SLOT_STEP`] apart (or the diagonal and 2 cm, for a
+/// larger object, so that neighbours never overlap whatever their yaw), its bottom
+/// [`DROP_HEIGHT`] above the rim.
 ///
 /// # Errors
 /// When the slot does not fit inside the drawer.
@@ -77,7 +79,9 @@ pub fn drop_point(
     opening: f64,
     slot: usize,
     half_z: f64,
+    diagonal: f64,
 ) -> Result<Point3<f64>, String> {
+    let step = SLOT_STEP.max(diagonal + 0.02);
     let h = 0.5 * drawer.size;
     // The opening direction in the drawer frame, and which horizontal axis it runs along.
     let axis = drawer.world_from_closed.rotation.inverse() * drawer.axis.into_inner();
@@ -94,11 +98,11 @@ pub fn drop_point(
     let across = if slot == 0 {
         0.0
     } else if slot % 2 == 1 {
-        SLOT_STEP * k.div_euclid(2.0) + SLOT_STEP
+        step * k.div_euclid(2.0) + step
     } else {
-        -SLOT_STEP * (k / 2.0)
+        -step * (k / 2.0)
     };
-    if across.abs() > half_across - 0.03 {
+    if across.abs() > half_across - 0.03 || across.abs() + 0.5 * diagonal > half_across {
         return Err(format!(
             "no room for a {}th object in drawer '{}' ({:.2} m wide inside)",
             slot + 1,
@@ -208,12 +212,12 @@ offset = [-0.215, 0.0, 0.0]
         let d = drawer();
         // Open by 0.3 m towards -x: the drop goes over the middle of the 0.3 m that came out,
         // 0.15 m behind the front wall's inner face (at x = 0.7 - 0.185).
-        let p0 = drop_point(&d, 0.3, 0, 0.025).unwrap();
+        let p0 = drop_point(&d, 0.3, 0, 0.025, 0.07).unwrap();
         let expect = Point3::new(0.7 - 0.185 + 0.15, 0.0, 0.3 + 0.1 + DROP_HEIGHT + 0.025);
         assert!((p0 - expect).norm() < 1e-12, "{p0}");
-        let p1 = drop_point(&d, 0.3, 1, 0.025).unwrap();
+        let p1 = drop_point(&d, 0.3, 1, 0.025, 0.07).unwrap();
         assert!((p1.y - 0.1).abs() < 1e-12, "{p1}");
-        assert!(drop_point(&d, 0.3, 5, 0.025).is_err());
+        assert!(drop_point(&d, 0.3, 5, 0.025, 0.07).is_err());
         let rest = rest_point(&d, 0.3, &p1, 0.025);
         assert!(
             (rest.z - (0.2 + WALL + REST_GAP + 0.025)).abs() < 1e-12,

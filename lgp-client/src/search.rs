@@ -484,22 +484,31 @@ impl<'a> Search<'a> {
             drawer::scene_drawer(&self.task.scene)
                 .ok_or_else(|| geometry("the scene has no [[cabinet]] with a drawer".to_string()))
         };
+        // Where the hand's point closes on an object, from its centre ([`Task::grasp_offset`]).
+        let offset = |object: &str| self.task.grasp_offset(object);
         match step.meaning.target {
-            Target::ObjectCentre { .. } => Ok((object()?.1, node.objects.clone())),
+            Target::ObjectCentre { .. } => {
+                let (name, at) = object()?;
+                Ok((at + offset(&name), node.objects.clone()))
+            }
             Target::FreeSlot { .. } => {
                 let (object, _) = object()?;
                 let surface = step
                     .support()
                     .ok_or_else(|| geometry("has no surface argument".to_string()))?;
-                let slot = node
+                // Where the objects now on the surface rest: their slots are taken.
+                let occupied: Vec<Point3<f64>> = node
                     .state
                     .iter()
                     .filter(|f: &&Fact| {
                         f.predicate == "on" && f.args.get(1).map(String::as_str) == Some(surface)
                     })
-                    .count();
-                let p =
-                    slot_position(self.task, surface, slot, &size_of(&object)).map_err(geometry)?;
+                    .filter_map(|f| f.args.first())
+                    .filter_map(|o| node.objects.iter().find(|(n, _)| n == o))
+                    .map(|(_, p)| *p)
+                    .collect();
+                let p = slot_position(self.task, surface, &occupied, &size_of(&object))
+                    .map_err(geometry)?;
                 // Released over the slot, the object then rests on the surface.
                 let rest = Point3::new(p.x, p.y, p.z - PLACE_HEIGHT + crate::task::REST_GAP);
                 let mut objects = node.objects.clone();
@@ -508,7 +517,7 @@ impl<'a> Search<'a> {
                         *q = rest;
                     }
                 }
-                Ok((p, objects))
+                Ok((p + offset(&object), objects))
             }
             Target::Knob { at } => {
                 let d = drawer()?;
@@ -554,7 +563,9 @@ impl<'a> Search<'a> {
                     .filter(|f: &&Fact| f.predicate == "in-drawer")
                     .count();
                 let open = opening(d, &node.state);
-                let release = drawer::drop_point(d, open, slot, half_z).map_err(geometry)?;
+                let size = size_of(&object);
+                let release = drawer::drop_point(d, open, slot, half_z, size.x.hypot(size.y))
+                    .map_err(geometry)?;
                 let rest = drawer::rest_point(d, open, &release, half_z);
                 let mut objects = node.objects.clone();
                 for (n, q) in &mut objects {
@@ -562,7 +573,7 @@ impl<'a> Search<'a> {
                         *q = rest;
                     }
                 }
-                Ok((release, objects))
+                Ok((release + offset(&object), objects))
             }
         }
     }
@@ -601,8 +612,9 @@ pub const PLACE_HEIGHT: f64 = 0.03;
 /// fingers between placed objects.
 const SLOT_PITCH: f64 = 0.12;
 
-/// Where the hand lets go of the `slot`-th object of `size` placed on `surface`: its centre
-/// `size.z / 2 + PLACE_HEIGHT` above the top.
+/// Where the hand lets go of an object of `size` placed on `surface`, where objects already
+/// rest at `occupied`: its centre `size.z / 2 + PLACE_HEIGHT` above the top of the first slot
+/// that none of them takes (within half a pitch).
 ///
 /// The slots are a grid on the surface's footprint with a pitch of [`SLOT_PITCH`] (or the
 /// object's footprint diagonal plus 2 cm, if more), as many per side as keep every object (at
@@ -613,7 +625,7 @@ const SLOT_PITCH: f64 = 0.12;
 fn slot_position(
     task: &Task,
     surface: &str,
-    slot: usize,
+    occupied: &[Point3<f64>],
     size: &Vector3<f64>,
 ) -> Result<Point3<f64>, String> {
     let (pose, extent, top) = match task.scene.find(surface) {
@@ -664,10 +676,18 @@ fn slot_position(
         };
         key(a).cmp(&key(b))
     });
-    let Some(&(x, y)) = slots.get(slot) else {
+    // The first slot no object on the surface takes (objects placed in order fill them in
+    // order; one picked up again frees its slot).
+    let free = slots.iter().copied().find(|&(x, y)| {
+        let p = pose * Point3::new(x, y, 0.0);
+        occupied
+            .iter()
+            .all(|o| (o.x - p.x).hypot(o.y - p.y) >= 0.5 * pitch)
+    });
+    let Some((x, y)) = free else {
         return Err(format!(
             "no room for a {}th object of {:.3} x {:.3} m on '{surface}' ({} slots of {pitch:.2} m)",
-            slot + 1,
+            occupied.len() + 1,
             size.x,
             size.y,
             slots.len()

@@ -15,6 +15,10 @@
 //! touch_travel = 0.05                         # optional: end-effector travel (m) over which
 //!                                             # the hand may touch what it grasps or lets go
 //!                                             # of (default: the verifier's, 0.05)
+//! grasp_depth = 0.05                          # optional, top-down grasps: the hand's point
+//!                                             # closes this far below an object's top, or at
+//!                                             # its centre when that is higher (default: the
+//!                                             # centre)
 //! # goal_any = [["(on a tray)"], ["(on b tray)"]]  # instead of `goal`: any one alternative
 //!
 //! [randomise]                                 # optional
@@ -123,6 +127,7 @@ struct RawTask {
     grasp_tolerance_deg: Option<f64>,
     approach: Option<[f64; 3]>,
     touch_travel: Option<f64>,
+    grasp_depth: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -150,6 +155,10 @@ pub struct Task {
     /// grasps or lets go of, metres, when the scenario sets it (objects wider than the hand
     /// opens need more than the verifier's default).
     pub touch_travel: Option<f64>,
+    /// `[task] grasp_depth`: with top-down grasps, how far below an object's top the hand's
+    /// point closes (an object taller than twice this is grasped above its centre, so the palm
+    /// stays out of it); `None`: at the centre.
+    pub grasp_depth: Option<f64>,
     /// The domain.
     pub domain: Domain,
     /// The problem generated from the scene.
@@ -218,6 +227,13 @@ impl Task {
             }
             None => None,
         };
+        if let Some(t) = task.grasp_depth
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(TaskError::Scenario(format!(
+                "{origin}: [task].grasp_depth must be a positive distance in metres, got {t}"
+            )));
+        }
         if let Some(t) = task.touch_travel
             && !(t.is_finite() && t >= 0.0)
         {
@@ -236,7 +252,12 @@ impl Task {
         if let Some(instance) = raw.instance.iter().find(|i| i.seed == seed) {
             place_instance(&mut scene, instance, raw.randomise.as_ref(), &origin)?;
         } else if let Some(r) = &raw.randomise {
-            randomise(&workspace, &mut scene, r, seed, grasp, approach, &origin)?;
+            let grasp_at = GraspAt {
+                grasp,
+                approach,
+                depth: task.grasp_depth,
+            };
+            randomise(&workspace, &mut scene, r, seed, &grasp_at, &origin)?;
         }
         let alternatives = match (&task.goal_any, task.goal.is_empty()) {
             (None, false) => vec![task.goal.clone()],
@@ -269,6 +290,7 @@ impl Task {
         let problem = problems.swap_remove(0);
         Ok(Task {
             touch_travel: task.touch_travel,
+            grasp_depth: task.grasp_depth,
             grasp,
             approach,
             goals,
@@ -460,6 +482,40 @@ fn problem_text(scene: &Scene, domain: &Domain, goal: &[String]) -> String {
     )
 }
 
+/// How the hand grasps: its axis and tolerance, where the axis points, how deep below the top.
+struct GraspAt {
+    grasp: Option<(Vector3<f64>, f64)>,
+    approach: nalgebra::Unit<Vector3<f64>>,
+    depth: Option<f64>,
+}
+
+/// From an object's centre to where the hand's point closes on it: with top-down grasps and a
+/// `depth`, up to `depth` below its top (never below its centre); else nothing.
+fn grasp_offset(
+    approach: &nalgebra::Unit<Vector3<f64>>,
+    depth: Option<f64>,
+    half_height: f64,
+) -> Vector3<f64> {
+    match depth {
+        Some(d) if approach.z < -0.9 => Vector3::new(0.0, 0.0, (half_height - d).max(0.0)),
+        _ => Vector3::zeros(),
+    }
+}
+
+impl Task {
+    /// From the centre of object `name` to where the hand's point closes on it (`[task]
+    /// grasp_depth`); zero for an unknown object.
+    pub fn grasp_offset(&self, name: &str) -> Vector3<f64> {
+        self.scene
+            .objects
+            .iter()
+            .find(|o| o.name == name)
+            .map_or_else(Vector3::zeros, |o| {
+                grasp_offset(&self.approach, self.grasp_depth, 0.5 * o.size.z)
+            })
+    }
+}
+
 /// Places each listed object uniformly in the region (seeded), resting on the region's support,
 /// apart from the others, collision-free with the static world, and with its grasp point
 /// reachable by IK (with the task's grasp alignment, when it has one).
@@ -468,10 +524,10 @@ fn randomise(
     scene: &mut Scene,
     r: &RawRandomise,
     seed: u64,
-    grasp: Option<(Vector3<f64>, f64)>,
-    approach: nalgebra::Unit<Vector3<f64>>,
+    grasp_at: &GraspAt,
     origin: &str,
 ) -> Result<(), TaskError> {
+    let (grasp, approach) = (grasp_at.grasp, grasp_at.approach);
     // The grasp the planner will use (top-down within the tolerance, when the task asks for it).
     let ik_options = IkOptions {
         alignment: grasp.map(|(axis, tolerance)| robots::ik::AxisAlignment {
@@ -548,7 +604,8 @@ fn randomise(
                 continue;
             }
             let ik_seed = rng.random::<u64>();
-            if solver.solve(&centre, &ik_options, ik_seed).is_err() {
+            let grasp_point = centre + grasp_offset(&approach, grasp_at.depth, 0.5 * size.z);
+            if solver.solve(&grasp_point, &ik_options, ik_seed).is_err() {
                 continue;
             }
             let o = &mut scene.objects[idx];

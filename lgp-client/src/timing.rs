@@ -264,9 +264,9 @@ pub fn parametrise(
             cap[k] = 0.0;
             continue;
         }
-        for c in 0..m {
-            if kappa[k][c] > 0.0 {
-                cap[k] = cap[k].min(0.5 * comps.acceleration[c] / kappa[k][c]);
+        for (turn, a) in kappa[k].iter().zip(&comps.acceleration) {
+            if *turn > 0.0 {
+                cap[k] = cap[k].min(0.5 * a / turn);
             }
         }
     }
@@ -516,8 +516,8 @@ mod tests {
             assert!(dt > 0.0);
             let base = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) / dt;
             worst_v = worst_v.max(base / l.base_speed());
-            for j in 2..w[0].len() {
-                worst_v = worst_v.max((w[1][j] - w[0][j]).abs() / dt / l.velocity[j]);
+            for (j, (b, a)) in w[1].iter().zip(&w[0]).enumerate().skip(2) {
+                worst_v = worst_v.max((b - a).abs() / dt / l.velocity[j]);
             }
         }
         let total = *timing.time_from_start.last().unwrap();

@@ -114,7 +114,10 @@ fn pick_place_bench_writes_rows_summary_and_plot() {
         assert!(time > 0.0);
         let tried: usize = r["candidates_tried"].parse().unwrap();
         let optimised: usize = r["path_optimisations"].parse().unwrap();
-        assert!(optimised <= tried, "{r:?}");
+        let restarts: usize = r["restarts"].parse().unwrap();
+        // One path optimisation per attempt that reached level 3: a candidate's first, and
+        // each restart or fresh stance.
+        assert!(optimised <= tried + restarts, "{r:?}");
         if success {
             assert!(r["failure_level"].is_empty() && r["failure_reason"].is_empty());
             assert!(optimised >= 1);

@@ -137,13 +137,12 @@ fn sorting_verifies_for_five_seeds_and_drives_round_when_it_must() {
     );
 }
 
-/// Sorting seed 25: block_green lies 0.7 m in from the table's near edge and 0.33 m from its
-/// south edge. The first IK guess stands east of the table and the straight line there runs
-/// through it; the graph's way round gives a 9.5 m plan. One fresh stance, tried before the
-/// graph is asked, stands at the south edge and gives about 5.6 m, so no detour is solved.
+/// Sorting seed 16: the first IK guess for a block stands where the straight line there runs
+/// through the table, so its phase stays in collision. One fresh stance, tried before the graph
+/// is asked, verifies (about 5.5 m of base path), so no detour is solved.
 #[test]
 fn a_fresh_stance_is_tried_before_the_graphs_detour() {
-    let plans = plan_seeds("sorting", &[25]);
+    let plans = plan_seeds("sorting", &[16]);
     assert_verified("sorting", &plans);
     let p = &plans[0].1;
     assert!(p.metrics.restarts > 0, "no fresh stance was tried");
@@ -158,14 +157,14 @@ fn a_fresh_stance_is_tried_before_the_graphs_detour() {
     );
 }
 
-/// tables_with_walls seed 9 (its own graph): the first action order verifies only by driving a
-/// graph detour round the wall, about 16 m. The plan then tries the next order as the baseline
-/// would, from straight lines; it verifies, drives about 8.6 m and costs less, so it is the plan.
+/// on_tray seed 10 (its own graph): the first action order verifies only by driving a graph
+/// detour (its path cost about 960). The plan then tries the next order as the baseline would,
+/// from straight lines; it verifies and costs far less (about 180), so it is the plan.
 #[test]
 fn after_a_detour_the_next_order_is_tried_from_straight_lines() {
     use lgp::plan::{realise, stance_travel, start_configuration};
 
-    let task = Task::load(&scenario("tables_with_walls"), 9).unwrap();
+    let task = Task::load(&scenario("on_tray"), 10).unwrap();
     let oracle = fresh_graph(&task);
     let options = PlanOptions::default();
     // The first candidate on the fresh graph, realised alone (before the plan repairs the graph).
@@ -182,21 +181,20 @@ fn after_a_detour_the_next_order_is_tried_from_straight_lines() {
     let p = plan(&task, Some(&oracle as &dyn ReachOracle), &options);
     assert!(p.success, "{:?}", p.failure);
     assert_eq!(p.metrics.candidates_tried, 2, "{:?}", p.metrics);
+    assert!(
+        p.metrics.waypoint_queries > 0,
+        "the first order drove a detour"
+    );
     assert_ne!(
         order_of(&p),
         order(&first.actions),
         "the first order was kept"
     );
-    let model = task.workspace.model();
     assert!(
-        p.metrics.cost < lgp::optim::path_cost(model, &detour, &options.optim),
-        "the next order is the plan only when it is cheaper"
-    );
-    assert!(
-        p.metrics.path_length_m + 2.0 < detour.base_path_length(),
-        "base path {:.2} m against the detour's {:.2} m",
-        p.metrics.path_length_m,
-        detour.base_path_length()
+        p.metrics.cost < 0.5 * detour.cost,
+        "the next order is the plan because it is cheaper: {} against {}",
+        p.metrics.cost,
+        detour.cost
     );
 }
 
@@ -225,9 +223,9 @@ fn order(actions: &[lgp::pddl::GroundAction]) -> Vec<String> {
 }
 
 /// The planned cost of pick_place `seed` over the cheapest of the six orders of its three
-/// objects, each realised in full (keyframes, path, verifier), with the worst order's ratio.
+/// objects, each realised in full (keyframes, path, verifier), with the mean order's ratio (what
+/// a uniformly random choice of order costs on average).
 fn planned_over_best_order(seed: u64) -> (f64, f64) {
-    use lgp::optim::path_cost;
     use lgp::plan::realise;
 
     let task = Task::load(&scenario("pick_place"), seed).unwrap();
@@ -236,8 +234,7 @@ fn planned_over_best_order(seed: u64) -> (f64, f64) {
     let options = PlanOptions::default();
     let planned = plan(&task, Some(&oracle as &dyn ReachOracle), &options);
     assert!(planned.success, "seed {seed}: {:?}", planned.failure);
-    let model = task.workspace.model();
-    let planned_cost = path_cost(model, planned.trajectory.as_ref().unwrap(), &options.optim);
+    let planned_cost = planned.metrics.cost;
     let mut search = rlgp_search(&task, &oracle);
     let mut seen: Vec<Vec<String>> = Vec::new();
     let mut costs = Vec::new();
@@ -254,32 +251,45 @@ fn planned_over_best_order(seed: u64) -> (f64, f64) {
         }
         seen.push(o.clone());
         match realise(&task, &c, Some(&oracle as &dyn ReachOracle), &options) {
-            Ok(traj) => costs.push((path_cost(model, &traj, &options.optim), o)),
+            Ok(r) => costs.push((r.cost, o)),
             Err(f) => eprintln!("order {o:?} not realised: {} ({})", f.reason, f.level),
         }
     }
     let best = costs.iter().map(|(c, _)| *c).fold(f64::INFINITY, f64::min);
-    let worst = costs.iter().map(|(c, _)| *c).fold(0.0, f64::max);
+    let mean = costs.iter().map(|(c, _)| *c).sum::<f64>() / costs.len() as f64;
     assert!(best.is_finite(), "seed {seed}: no order realised");
     eprintln!(
         "seed {seed}: planned {planned_cost:.4} {:?}; orders: {costs:?}",
         order_of(&planned)
     );
-    (planned_cost / best, worst / best)
+    (planned_cost / best, mean / best)
 }
 
-/// On pick_place the six orders of three blocks differ by 2-7 % in cost (seeds 1-9), so the
-/// planner's order is judged over several instances: on average within 3 % of the best order,
-/// and never more than 10 % above it (picking the worst order every time averages about 4 %).
+/// On pick_place the six orders of three blocks, each realised with its straight approaches and
+/// retreats, differ by 10-50 % in cost (seeds 1-4; one order of seed 4 costs six times the
+/// best): the graph's order (the first that verifies) is on average within 15 % of the best,
+/// never more than 25 % above it, and clearly better than a random order, which averages 40 %
+/// above the best on these seeds.
 #[test]
-fn three_objects_planned_cost_is_within_three_percent_of_the_best_order_on_average() {
+fn three_objects_planned_cost_is_near_the_best_order_and_better_than_chance() {
     let ratios: Vec<(f64, f64)> = (1..=4).map(planned_over_best_order).collect();
-    let mean = ratios.iter().map(|r| r.0).sum::<f64>() / ratios.len() as f64;
-    eprintln!("planned / best, worst / best per seed: {ratios:?}; mean {mean:.4}");
-    assert!(mean <= 1.03, "mean planned / best {mean:.4}: {ratios:?}");
+    let n = ratios.len() as f64;
+    let planned = ratios.iter().map(|r| r.0).sum::<f64>() / n;
+    let random = ratios.iter().map(|r| r.1).sum::<f64>() / n;
+    eprintln!(
+        "planned / best, mean order / best per seed: {ratios:?}; {planned:.4} vs {random:.4}"
+    );
     assert!(
-        ratios.iter().all(|r| r.0 <= 1.10),
-        "an order more than 10 % above the best: {ratios:?}"
+        planned <= 1.15,
+        "mean planned / best {planned:.4}: {ratios:?}"
+    );
+    assert!(
+        ratios.iter().all(|r| r.0 <= 1.25),
+        "an order more than 25 % above the best: {ratios:?}"
+    );
+    assert!(
+        planned + 0.1 <= random,
+        "no better than a random order: {planned:.4} against {random:.4}"
     );
 }
 

@@ -2,6 +2,8 @@
 //! contacts: each is rejected with the message that names what touched, and the clean plan
 //! they are made from passes.
 
+#![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
+
 use std::path::{Path, PathBuf};
 
 use lgp::actions::{PlanAction, Step};
@@ -213,11 +215,11 @@ fn a_clean_pick_and_place_verifies_and_its_goal_holds() {
     assert!(r.ok, "{}", describe(&r));
     assert!(r.goal_holds, "{}", describe(&r));
     assert!(r.checked_states > 100, "{}", r.checked_states);
-    // Where the block ended: on the tray, level, resting 1 mm over it.
+    // Where the block ended: on the tray, level, resting 2 mm over it (as objects rest).
     let b = &r.final_objects[0];
     assert_eq!(b.support.as_deref(), Some("tray"));
     assert!(
-        (b.position[2] - (0.73 + 0.05 + 0.001)).abs() < 1e-6,
+        (b.position[2] - (0.73 + 0.05 + 0.002)).abs() < 1e-6,
         "{:?}",
         b
     );

@@ -349,6 +349,61 @@ impl CollisionWorld {
     }
 }
 
+/// A free shape's signed distance to one of the robot's link geometries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShapeLinkProximity {
+    /// Robot link.
+    pub link: usize,
+    /// Frame the link rides on.
+    pub frame: usize,
+    /// Signed distance in metres (negative: penetration depth).
+    pub distance: f64,
+    /// Witness point on the free shape (world frame).
+    pub point_shape: Point3<f64>,
+    /// Witness point on the link (world frame).
+    pub point_link: Point3<f64>,
+    /// Unit normal pointing from the free shape towards the link (world frame).
+    pub normal: Vector3<f64>,
+}
+
+/// Every link geometry of the robot (at the configuration `state` holds) whose signed distance
+/// to `shape` placed at `world_from_shape` is below `margin`, except links with `skip[link]`
+/// (the hand holding the shape), appended to `out` (cleared first): what the robot carries
+/// against the robot itself.
+pub fn shape_link_proximities(
+    model: &RobotModel,
+    state: &mut FkState,
+    shape: &FreeShape,
+    world_from_shape: &Isometry3<f64>,
+    margin: f64,
+    skip: &[bool],
+    out: &mut Vec<ShapeLinkProximity>,
+) {
+    out.clear();
+    let pose = to_pose(&(world_from_shape * shape.local));
+    let aabb = shape.parry.compute_aabb(&pose);
+    let cache = state.geometry(model);
+    for (g, geom) in model.geometries.iter().enumerate() {
+        if skip.get(geom.link).copied().unwrap_or(false)
+            || !aabbs_overlap(&aabb, &cache.aabbs[g], margin)
+        {
+            continue;
+        }
+        if let Ok(Some(c)) =
+            query::contact(&pose, &*shape.parry, &cache.poses[g], &*geom.parry, margin)
+        {
+            out.push(ShapeLinkProximity {
+                link: geom.link,
+                frame: geom.frame,
+                distance: c.dist,
+                point_shape: to_point(c.point1),
+                point_link: to_point(c.point2),
+                normal: Vector3::new(c.normal1.x, c.normal1.y, c.normal1.z),
+            });
+        }
+    }
+}
+
 fn merged(a: &Aabb, b: &Aabb) -> Aabb {
     Aabb::new(a.mins.min(b.mins), a.maxs.max(b.maxs))
 }

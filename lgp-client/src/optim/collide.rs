@@ -184,6 +184,9 @@ pub(crate) struct Collider<'m> {
     pj2: Matrix3xX<f64>,
     prox: Vec<Proximity>,
     object_prox: Vec<ShapeProximity>,
+    link_prox: Vec<collision::ShapeLinkProximity>,
+    /// The hand links (they hold the carried object).
+    hand: Vec<bool>,
     grad: Vec<f64>,
 }
 
@@ -202,6 +205,14 @@ impl<'m> Collider<'m> {
             pj2: Matrix3xX::zeros(n),
             prox: Vec::new(),
             object_prox: Vec::new(),
+            link_prox: Vec::new(),
+            hand: {
+                let mut hand = vec![false; model.links().len()];
+                for &l in model.hand_links() {
+                    hand[l] = true;
+                }
+                hand
+            },
             grad: vec![0.0; n],
         }
     }
@@ -284,7 +295,9 @@ impl<'m> Collider<'m> {
     }
 
     /// Signed clearance of the carried object to every body of the phase world at `q`, one
-    /// value per body; bodies `within` or further away get `INFINITY`.
+    /// value per body, then one per robot link (the hand holding it excepted: its entries stay
+    /// `INFINITY`); bodies and links `within` or further away get `INFINITY`. Index
+    /// `world.len() + link` is link `link`.
     pub(crate) fn object_clearances(
         &mut self,
         scene: &PhaseScene,
@@ -296,17 +309,38 @@ impl<'m> Collider<'m> {
         let Some(carried) = &scene.carried else {
             return;
         };
-        out.resize(scene.world.len(), f64::INFINITY);
+        let bodies = scene.world.len();
+        out.resize(bodies + self.model.links().len(), f64::INFINITY);
         self.state.update(self.model, q);
         self.object_proximities(scene, carried, within);
         for p in &self.object_prox {
             out[p.body] = p.distance;
         }
+        self.link_proximities(carried, within);
+        for p in &self.link_prox {
+            let slot = &mut out[bodies + p.link];
+            *slot = slot.min(p.distance);
+        }
+    }
+
+    /// Signed distances of the carried object to the robot's links but the hand's, closer than
+    /// `within` at the state's configuration (call after `update`), into `link_prox`.
+    fn link_proximities(&mut self, carried: &Carried, within: f64) {
+        let pose = self.state.frame(self.ee_frame) * carried.frame_from_object;
+        collision::shape_link_proximities(
+            self.model,
+            &mut self.state,
+            &carried.shape,
+            &pose,
+            within,
+            &self.hand,
+            &mut self.link_prox,
+        );
     }
 
     /// Appends rows `clearance_j + grad . dq >= bound_j` for the carried object against every
-    /// body `j` whose clearance is below `bound_j + band` (`blocks` as for
-    /// [`Collider::robot_rows`]).
+    /// body `j` (and robot link, at `world.len() + link`) whose clearance is below
+    /// `bound_j + band` (`blocks` as for [`Collider::robot_rows`]).
     pub(crate) fn object_rows(
         &mut self,
         scene: &PhaseScene,
@@ -329,12 +363,13 @@ impl<'m> Collider<'m> {
         };
         let model = self.model;
         let n = model.dof();
+        let bodies = scene.world.len();
         self.state.update(model, q);
         self.object_proximities(scene, carried, (within + band).max(1e-6));
         for i in 0..self.object_prox.len() {
             let p = self.object_prox[i];
             let bound = bounds[p.body];
-            if p.distance >= bound + band {
+            if !bound.is_finite() || p.distance >= bound + band {
                 continue;
             }
             // d(distance)/dq = -n^T J at the object's witness point (rigid with the hand).
@@ -344,6 +379,27 @@ impl<'m> Collider<'m> {
                 self.grad[col] = -(p.normal.x * self.pj[(0, col)]
                     + p.normal.y * self.pj[(1, col)]
                     + p.normal.z * self.pj[(2, col)]);
+            }
+            push_blocks(rows, &self.grad, blocks, p.distance - bound);
+        }
+        self.link_proximities(carried, (within + band).max(1e-6));
+        for i in 0..self.link_prox.len() {
+            let p = self.link_prox[i];
+            let Some(&bound) = bounds.get(bodies + p.link) else {
+                continue;
+            };
+            if !bound.is_finite() || p.distance >= bound + band {
+                continue;
+            }
+            // Both move: d(distance)/dq = -n^T J_hand(p_object) + n^T J_link(p_link).
+            self.state
+                .point_jacobian(model, self.ee_frame, &p.point_shape, &mut self.pj);
+            self.state
+                .point_jacobian(model, p.frame, &p.point_link, &mut self.pj2);
+            for col in 0..n {
+                self.grad[col] = -(p.normal.x * (self.pj[(0, col)] - self.pj2[(0, col)])
+                    + p.normal.y * (self.pj[(1, col)] - self.pj2[(1, col)])
+                    + p.normal.z * (self.pj[(2, col)] - self.pj2[(2, col)]));
             }
             push_blocks(rows, &self.grad, blocks, p.distance - bound);
         }
@@ -445,14 +501,19 @@ impl<'m> Collider<'m> {
             .enumerate()
             .map(|(j, (d, b))| (j, *d, *b))
             .max_by(|x, y| (x.2 - x.1).total_cmp(&(y.2 - y.1)))?;
+        let bodies = scene.world.len();
+        let other = if j < bodies {
+            scene.world.bodies()[j].name.clone()
+        } else {
+            self.model
+                .links()
+                .get(j - bodies)
+                .map_or_else(|| "?".to_string(), |l| l.name.clone())
+        };
         Some(Contact {
             distance: d,
             required: b,
-            pair: format!(
-                "collision between carried {} and {}",
-                carried.name,
-                scene.world.bodies()[j].name
-            ),
+            pair: format!("collision between carried {} and {other}", carried.name),
         })
     }
 }
@@ -677,6 +738,80 @@ mod tests {
 
     /// A convex-hull attachment is kept clear as its bounding box, as the verifier checks it.
     #[test]
+    fn carried_object_to_link_jacobian_matches_finite_differences() {
+        let m = pr2();
+        // A long box held past the palm, reaching back along the forearm: close to the arm's
+        // links but the hand's.
+        let scene = PhaseScene::new(
+            &CollisionWorld::new(),
+            &PhaseGeometry {
+                placed: Vec::new(),
+                attached: Some(Attachment {
+                    object: "pole".into(),
+                    shape: Shape::Box {
+                        half_extents: Vector3::new(0.2, 0.02, 0.02),
+                    },
+                    // Turned off the arm's axes, so no face lies parallel to a link's (where the
+                    // distance has a kink that a central difference averages away).
+                    ee_from_object: Isometry3::from_parts(
+                        nalgebra::Translation3::new(-0.3, 0.0, 0.09),
+                        nalgebra::UnitQuaternion::from_euler_angles(0.3, -0.2, 0.4),
+                    ),
+                }),
+                touch: Vec::new(),
+            },
+            &m,
+        )
+        .expect("valid");
+        let q = reaching(&m);
+        let mut c = Collider::new(&m);
+        let links = m.links().len();
+        let mut base = Vec::new();
+        c.object_clearances(&scene, &q, 10.0, &mut base);
+        assert_eq!(base.len(), links);
+        let near: Vec<usize> = (0..links)
+            .filter(|&l| base[l] < 0.3 && !m.hand_links().contains(&l))
+            .collect();
+        assert!(!near.is_empty(), "{base:?}");
+        for &hand in m.hand_links() {
+            assert!(base[hand].is_infinite(), "the hand holds it");
+        }
+        for &l in &near {
+            let mut bounds = vec![f64::INFINITY; links];
+            bounds[l] = 0.0;
+            let mut rows = Rows::default();
+            c.object_rows(&scene, &q, &[(0, 1.0)], &bounds, 1.0, &mut rows);
+            // One row per geometry of the link; its clearance is the closest one's.
+            let closest = (0..rows.len())
+                .find(|&i| (rows.rhs(i) - base[l]).abs() < 1e-12)
+                .unwrap_or_else(|| panic!("link {}: no row at its clearance", m.links()[l].name));
+            let (idx, val) = rows.row(closest);
+            let h = 1e-6;
+            let mut out = Vec::new();
+            for j in 0..m.dof() {
+                let mut qp = q.clone();
+                let mut qm = q.clone();
+                qp[j] += h;
+                qm[j] -= h;
+                c.object_clearances(&scene, &qp, 10.0, &mut out);
+                let dp = out[l];
+                c.object_clearances(&scene, &qm, 10.0, &mut out);
+                let fd = (dp - out[l]) / (2.0 * h);
+                let analytic = idx
+                    .iter()
+                    .zip(val)
+                    .find(|(i, _)| **i == j)
+                    .map_or(0.0, |(_, v)| -v);
+                assert!(
+                    (fd - analytic).abs() < 1e-4,
+                    "link {} joint {j}: fd {fd} analytic {analytic}",
+                    m.links()[l].name
+                );
+            }
+        }
+    }
+
+    #[test]
     fn a_carried_hull_counts_as_its_bounding_box() {
         let m = pr2();
         let grasp = Isometry3::translation(0.02, 0.0, -0.01);
@@ -718,7 +853,7 @@ mod tests {
         c.object_clearances(&scene(boxed, centred), &q, 10.0, &mut b);
         assert_eq!(a.len(), b.len());
         for (x, y) in a.iter().zip(&b) {
-            assert!((x - y).abs() < 1e-9, "{a:?} vs {b:?}");
+            assert!(x == y || (x - y).abs() < 1e-9, "{a:?} vs {b:?}");
         }
         assert!(a.iter().any(|d| d.is_finite()), "{a:?}");
     }

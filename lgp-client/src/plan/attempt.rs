@@ -52,7 +52,7 @@ pub(crate) fn run(
     // Candidates are compared by the optimiser's own cost of its path; what is checked and
     // returned is that path made executable (continuous, timed, with its gripper events).
     let model = ctx.task.workspace.model();
-    let cost = optim::path_cost(model, &path.trajectory, &ctx.options.optim);
+    let cost = path.cost;
     let knob = ctx.drawer.map(|d| d.knob.name.as_str());
     let trajectory =
         crate::timing::executable(model, &path.trajectory, &ctx.steps, knob).map_err(|e| {
@@ -368,6 +368,8 @@ fn phase_worlds(ctx: &Ctx<'_>, mut keyframes: Vec<Vec<f64>>) -> Result<Worlds, B
 /// A solved path.
 struct SolvedPath {
     trajectory: Trajectory,
+    /// [`optim::path_cost`] over the optimiser's pieces.
+    cost: f64,
     /// Actions whose phase was solved from the graph's waypoints.
     detours: Vec<usize>,
     /// The keyframe a fresh stance tried before the detours failed at.
@@ -514,14 +516,27 @@ fn solve_path(
         Ok(optim::assemble_path(model, &problem.start, phases))
     });
     stats.path_s += t_path.elapsed().as_secs_f64();
-    let mut trajectory = solved.map_err(|e| {
-        let idx = match &e {
-            optim::OptimFailure::Phase { phase, .. } => pieces.get(*phase).map(|p| p.action),
-            _ => None,
-        };
-        let what = idx.map_or_else(String::new, |k| format!("moving to {}: ", c.actions[k]));
-        fail(FailureLevel::Path, idx, format!("{what}{e}"))
+    let mut trajectory = solved.map_err(|e| match &e {
+        // The optimiser counts pieces; say which action's phase.
+        optim::OptimFailure::Phase {
+            phase,
+            step,
+            reason,
+        } if *phase < pieces.len() => {
+            let k = pieces[*phase].action;
+            fail(
+                FailureLevel::Path,
+                Some(k),
+                format!(
+                    "moving to {}: phase {k} step {step}: {reason}",
+                    c.actions[k]
+                ),
+            )
+        }
+        _ => fail(FailureLevel::Path, None, e.to_string()),
     })?;
+    // The optimiser's cost of its path, piece by piece (each piece is one of its phases).
+    let cost = optim::path_cost(model, &trajectory, &ctx.options.optim);
     // One phase per action: where each action's first piece starts.
     let starts = trajectory.phase_starts.clone();
     trajectory.phase_starts = (0..ctx.steps.len())
@@ -535,6 +550,7 @@ fn solve_path(
         .collect();
     Ok(PathOutcome::Solved(SolvedPath {
         trajectory,
+        cost,
         detours,
         stance_tried,
     }))

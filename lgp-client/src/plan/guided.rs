@@ -14,7 +14,11 @@ use crate::task::Task;
 use crate::trajectory::PlacedBody;
 
 /// Damped least-squares iterations per step.
-const ITERATIONS: usize = 50;
+const ITERATIONS: usize = 100;
+/// A held pose is this close in position (metres) ...
+const HOLD_POSITION: f64 = 5e-4;
+/// ... and in rotation (radians).
+const HOLD_ROTATION: f64 = 3e-3;
 /// Spacing of the solutions along a line, metres.
 const STEP: f64 = 0.01;
 /// Largest joint change between consecutive solutions, radians or metres.
@@ -59,6 +63,15 @@ impl<'a> Clearance<'a> {
         })
     }
 
+    /// Whether at the configuration `state` holds the hand is clear of what it may touch.
+    fn hand_clear(&self, state: &mut FkState, scratch: &mut Vec<robots::Proximity>) -> bool {
+        proximities(self.model, state, &self.world, 0.0, scratch);
+        !scratch.iter().any(|p| {
+            p.distance <= 0.0
+                && matches!(p.other, ProximityOther::World(b) if self.touch.contains(&b))
+        })
+    }
+
     /// The first pair that may not touch and does, at the configuration `state` holds.
     fn collision(
         &self,
@@ -91,8 +104,8 @@ impl<'a> Clearance<'a> {
     }
 }
 
-/// The hand moved from its pose at `from` through the poses `targets` (each held within 0.2 mm
-/// and 0.06 degrees), clear of `clear`; the configurations, `from` first.
+/// The hand moved from its pose at `from` through the poses `targets` (each held within 0.5 mm
+/// and 0.17 degrees), clear of `clear`; the configurations, `from` first.
 ///
 /// # Errors
 /// Where along the way (`what` and the step's name from `label`) the pose could not be held,
@@ -195,16 +208,27 @@ pub(super) fn line(
             )
         })
         .collect();
-    through(task, at, &targets, clear, &|i| {
+    let points = through(task, at, &targets, clear, &|i| {
         format!(
             "{:.0} cm along the line",
             100.0 * distance * (i + 1) as f64 / n as f64
         )
-    })
+    })?;
+    // Where the line hands over to the optimiser the hand touches nothing.
+    if let Some(far) = points.last() {
+        state.update(model, far);
+        if !clear.hand_clear(&mut state, &mut Vec::new()) {
+            return Err(format!(
+                "{:.0} cm along the line the hand still touches what it grasps or let go of",
+                100.0 * distance
+            ));
+        }
+    }
+    Ok(points)
 }
 
-/// Moves `q` so that the end effector takes the pose `target` (position within 0.2 mm, rotation
-/// within 0.06 degrees): damped least squares on the stacked position and rotation Jacobians,
+/// Moves `q` so that the end effector takes the pose `target` (within [`HOLD_POSITION`] and
+/// [`HOLD_ROTATION`]): damped least squares on the stacked position and rotation Jacobians,
 /// joints clamped into their limits.
 fn hold_pose(
     model: &robots::RobotModel,
@@ -222,7 +246,7 @@ fn hold_pose(
         let ep = target.translation.vector - pose.translation.vector;
         let er = (target.rotation * pose.rotation.inverse()).scaled_axis();
         last = (ep.norm(), er.norm());
-        if last.0 <= 2e-4 && last.1 <= 1e-3 {
+        if last.0 <= HOLD_POSITION && last.1 <= HOLD_ROTATION {
             return Ok(());
         }
         state.ee_jacobian(model, &mut jp);

@@ -103,8 +103,8 @@ pub struct Metrics {
     pub candidates_tried: usize,
     /// Smoothness cost of the returned trajectory (`optim::path_cost`), 0 without one.
     pub cost: f64,
-    /// Of which reached full-path optimisation (level 3); a retry from straight lines counts
-    /// within the same candidate.
+    /// Full-path optimisations run (level 3): one per attempt that reached it, a candidate's
+    /// first and each of its restarts and fresh stances.
     pub path_optimisations: usize,
     /// Symbolic nodes expanded.
     pub expanded: usize,
@@ -555,6 +555,16 @@ fn finish(mut out: Plan, t0: Instant, stats: Option<crate::search::SearchStats>)
     out
 }
 
+/// A candidate realised by [`realise`].
+#[derive(Debug, Clone)]
+pub struct Realised {
+    /// The executable trajectory.
+    pub trajectory: Trajectory,
+    /// The optimiser's cost of its path ([`crate::optim::path_cost`] before the trajectory was made
+    /// executable), by which the planner compares candidates (plan.json `metrics.cost`).
+    pub cost: f64,
+}
+
 /// Levels 2 and 3, the verifier and the goal check for one given candidate (an action sequence
 /// with its targets, e.g. from [`Search::next_candidate`]), as [`plan`] runs them, restarts
 /// included. For tools and tests that compare action orders.
@@ -566,7 +576,7 @@ pub fn realise(
     candidate: &Candidate,
     oracle: Option<&dyn ReachOracle>,
     options: &PlanOptions,
-) -> Result<Trajectory, Failure> {
+) -> Result<Realised, Failure> {
     let q0 = start_configuration(task);
     let oracle = if options.mode == Mode::Rlgp {
         oracle
@@ -578,6 +588,9 @@ pub fn realise(
     let mut stats = realise::GeometricStats::default();
     realise::Ctx::new(task, candidate, &q0, oracle, options, deadline)
         .and_then(|ctx| realise::candidate(&ctx, &mut stats))
-        .map(|done| done.trajectory)
+        .map(|done| Realised {
+            trajectory: done.trajectory,
+            cost: done.cost,
+        })
         .map_err(|b| b.failure)
 }

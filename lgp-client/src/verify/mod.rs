@@ -289,7 +289,7 @@ pub fn verify_plan(
             continue;
         };
         walker.phase(&mut world, &mut rec, traj, k, (start, end), &steps);
-        walker.switch(&mut world, &mut rec, traj, k, end, step);
+        walker.switch(task, &mut world, &mut rec, traj, k, end, step);
     }
     let (goal_holds, reason) = match goals::check(task, &world) {
         Ok(()) => (true, None),
@@ -486,8 +486,8 @@ fn executable(
                     motion.base_speed()
                 ));
             }
-            for j in 2..w[0].len() {
-                let v = (w[1][j] - w[0][j]).abs() / dt;
+            for (j, (b, a)) in w[1].iter().zip(&w[0]).enumerate().skip(2) {
+                let v = (b - a).abs() / dt;
                 if v > motion.velocity[j] * tol && over.is_none() {
                     over = Some(format!(
                         "{} moves at {v:.3}, over its limit {:.3}",
@@ -1210,8 +1210,10 @@ impl<'m> Walker<'m> {
     }
 
     /// Applies action `k`'s switch at point `end`.
+    #[allow(clippy::too_many_arguments)]
     fn switch(
         &mut self,
+        task: &Task,
         world: &mut World,
         rec: &mut Recorder,
         traj: &Trajectory,
@@ -1255,7 +1257,9 @@ impl<'m> Walker<'m> {
         }
         let reach = self.options.grasp_reach;
         let result = match (step.grasps(), step.releases()) {
-            (Some(Holding::Object(o)), _) => world.grasp_object(o, &hand, reach).map(|()| None),
+            (Some(Holding::Object(o)), _) => world
+                .grasp_object(o, &hand, &task.grasp_offset(o), reach)
+                .map(|()| None),
             (Some(Holding::Drawer), _) => world.grasp_drawer(&hand, reach).map(|()| None),
             (_, Some(Holding::Object(o))) => world.release_object(o).map(Some),
             (_, Some(Holding::Drawer)) => world.release_drawer().map(|()| None),

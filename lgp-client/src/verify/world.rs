@@ -10,8 +10,9 @@ use robots::scene::{Drawer, Scene};
 use super::solids::{Solid, fall_onto};
 
 /// How far above what it lands on a released object comes to rest, metres: touching counts
-/// as a collision, so resting things keep this hair apart.
-pub(super) const REST_CLEARANCE: f64 = 0.001;
+/// as a collision, so resting things keep this hair apart, as the scene's objects rest
+/// ([`crate::task::REST_GAP`]).
+pub(super) const REST_CLEARANCE: f64 = crate::task::REST_GAP;
 
 /// An object of the scene.
 #[derive(Debug, Clone)]
@@ -199,8 +200,8 @@ impl World {
         }
     }
 
-    /// The hand at `hand` closes round object `name`, which must rest within `reach` of the
-    /// hand's point.
+    /// The hand at `hand` closes round object `name`: its point must be within `reach` of the
+    /// object's grasp point (its centre moved by `offset`, the task's grasp depth).
     ///
     /// # Errors
     /// When the hand already holds something, the object is unknown, or the hand is not at it.
@@ -208,6 +209,7 @@ impl World {
         &mut self,
         name: &str,
         hand: &Isometry3<f64>,
+        offset: &Vector3<f64>,
         reach: f64,
     ) -> Result<(), String> {
         self.hand_empty()?;
@@ -215,11 +217,11 @@ impl World {
             .object(name)
             .ok_or_else(|| format!("the scene has no object '{name}'"))?;
         let pose = self.objects[i].solid.pose;
-        let gap = (pose.translation.vector - hand.translation.vector).norm();
+        let gap = (pose.translation.vector + offset - hand.translation.vector).norm();
         if gap > reach {
             return Err(format!(
-                "the hand is {gap:.3} m from the centre of '{name}' (it must be within {reach:.3} m \
-                 to grasp it)"
+                "the hand is {gap:.3} m from where it grasps '{name}' (it must be within {reach:.3} \
+                 m to grasp it)"
             ));
         }
         self.objects[i].support = None;
