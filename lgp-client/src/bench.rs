@@ -34,7 +34,7 @@ use crate::search::Mode;
 use crate::task::{Task, TaskError};
 
 /// The columns of `runs.csv`, in order (the fields of [`Row`]).
-pub const COLUMNS: [&str; 22] = [
+pub const COLUMNS: [&str; 25] = [
     "scenario",
     "mode",
     "seed",
@@ -57,6 +57,9 @@ pub const COLUMNS: [&str; 22] = [
     "verify_s",
     "failure_level",
     "failure_reason",
+    "status",
+    "duration_s",
+    "min_duration_s",
 ];
 
 /// `failure_level` of a run whose task could not be generated for its seed.
@@ -223,6 +226,14 @@ pub struct Row {
     pub failure_level: String,
     /// Why it failed (empty on success).
     pub failure_reason: String,
+    /// The plan's outcome (plan.json `status`): `solved`, `infeasible`, `budget_exhausted`,
+    /// `timeout`, `invalid_input`; empty for a run without a plan.
+    pub status: String,
+    /// How long the returned trajectory takes to execute, seconds (0 without one).
+    pub duration_s: f64,
+    /// Its lower bound: the sum over its segments of the slowest joint's time at its velocity
+    /// limit, seconds ([`crate::timing::min_duration`]; 0 without a trajectory).
+    pub min_duration_s: f64,
 }
 
 impl Row {
@@ -260,6 +271,13 @@ impl Row {
                 .as_ref()
                 .map(|f| f.reason.clone())
                 .unwrap_or_default(),
+            status: p.status.as_str().to_string(),
+            duration_s: m.duration_s,
+            min_duration_s: p
+                .trajectory
+                .as_ref()
+                .filter(|_| p.success)
+                .map_or(0.0, crate::timing::min_duration),
         }
     }
 
@@ -289,6 +307,9 @@ impl Row {
             verify_s: 0.0,
             failure_level: level.to_string(),
             failure_reason: reason,
+            status: String::new(),
+            duration_s: 0.0,
+            min_duration_s: 0.0,
         }
     }
 }

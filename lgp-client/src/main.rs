@@ -510,7 +510,33 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         result.metrics.heuristic_queries,
         result.metrics.library_hits
     );
-    println!("wrote {} and {}", json_path.display(), svg_path.display());
+    // The executable trajectory for simulators and scripts (time, then one column per joint).
+    let csv_path = a.out.join("trajectory.csv");
+    let wrote_csv = match result.trajectory.as_ref().map(lgp::timing::to_csv) {
+        Some(Ok(text)) => {
+            std::fs::write(&csv_path, text)
+                .with_context(|| format!("cannot write {}", csv_path.display()))?;
+            true
+        }
+        _ => {
+            // No stale trajectory from an earlier plan in the same folder.
+            if csv_path.exists() {
+                std::fs::remove_file(&csv_path)
+                    .with_context(|| format!("cannot remove {}", csv_path.display()))?;
+            }
+            false
+        }
+    };
+    if wrote_csv {
+        println!(
+            "wrote {}, {} and {}",
+            json_path.display(),
+            svg_path.display(),
+            csv_path.display()
+        );
+    } else {
+        println!("wrote {} and {}", json_path.display(), svg_path.display());
+    }
     Ok(())
 }
 

@@ -430,6 +430,55 @@ pub fn duration_lower_bound(points: &[Vec<f64>], limits: &MotionLimits) -> f64 {
         .sum()
 }
 
+/// [`duration_lower_bound`] of a timed trajectory, from the velocity limits it records (`0`
+/// when it records none).
+pub fn min_duration(traj: &Trajectory) -> f64 {
+    let l = &traj.velocity_limits;
+    let Some(&base) = l.get("base_x") else {
+        return 0.0;
+    };
+    let limits: Vec<f64> = traj
+        .joint_names
+        .iter()
+        .map(|n| l.get(n).copied().unwrap_or(f64::INFINITY))
+        .collect();
+    traj.points
+        .windows(2)
+        .map(|w| {
+            let mut t = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]) / base;
+            for (j, (b, a)) in w[1].iter().zip(&w[0]).enumerate().skip(2) {
+                t = t.max((b - a).abs() / limits[j]);
+            }
+            t
+        })
+        .sum()
+}
+
+/// `traj` as CSV for simulators and scripts: a header `time_from_start` then one column per
+/// joint, one row per point.
+///
+/// # Errors
+/// When the trajectory is not timed.
+pub fn to_csv(traj: &Trajectory) -> Result<String, String> {
+    if traj.time_from_start.len() != traj.points.len() {
+        return Err("the trajectory has no time law".to_string());
+    }
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header: Vec<&str> = std::iter::once("time_from_start")
+        .chain(traj.joint_names.iter().map(String::as_str))
+        .collect();
+    w.write_record(&header).map_err(|e| e.to_string())?;
+    for (t, q) in traj.time_from_start.iter().zip(&traj.points) {
+        let row: Vec<String> = std::iter::once(*t)
+            .chain(q.iter().copied())
+            .map(|v| format!("{v}"))
+            .collect();
+        w.write_record(&row).map_err(|e| e.to_string())?;
+    }
+    let bytes = w.into_inner().map_err(|e| e.to_string())?;
+    String::from_utf8(bytes).map_err(|e| e.to_string())
+}
+
 /// The gripper events of a plan whose phase `k` ends at action `k`'s keyframe: at the point
 /// where each phase ends, the hand closes round (`grasp`) or lets go of (`release`) what the
 /// action says; the drawer by its knob.

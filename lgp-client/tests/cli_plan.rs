@@ -135,3 +135,107 @@ fn anytime_keeps_the_cheapest_verified_plan_and_checks_its_budget() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert!(err.contains("--anytime must be a positive number"), "{err}");
 }
+
+#[test]
+fn the_plan_is_executable_timed_continuous_and_says_its_outcome() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("timed");
+    let v = plan("rlgp", "3", &out);
+    assert_eq!(v["status"], "solved");
+    let traj = &v["trajectory"];
+    let names: Vec<&str> = traj["joint_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    let points: Vec<Vec<f64>> = serde_json::from_value(traj["points"].clone()).unwrap();
+    let times: Vec<f64> = serde_json::from_value(traj["time_from_start"].clone()).unwrap();
+    assert_eq!(times.len(), points.len());
+    assert_eq!(times[0], 0.0);
+    let limits = &traj["velocity_limits"];
+    let mut lower_bound = 0.0;
+    for (k, w) in points.windows(2).enumerate() {
+        let dt = times[k + 1] - times[k];
+        assert!(dt > 0.0, "time does not increase at point {k}");
+        let base = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+        assert!(base <= 0.05 + 1e-9, "the base steps {base} m at point {k}");
+        let mut slowest = base / limits["base_x"].as_f64().unwrap();
+        assert!(base / dt <= 1.01 * limits["base_x"].as_f64().unwrap());
+        for j in 2..names.len() {
+            let d = (w[1][j] - w[0][j]).abs();
+            // Yaw included: it is unwrapped, so no step wraps.
+            assert!(d <= 0.1 + 1e-9, "{} steps {d} at point {k}", names[j]);
+            let limit = limits[names[j]].as_f64().unwrap();
+            assert!(d / dt <= 1.01 * limit, "{} over its limit", names[j]);
+            slowest = slowest.max(d / limit);
+        }
+        lower_bound += slowest;
+    }
+    let duration = v["metrics"]["duration_s"].as_f64().unwrap();
+    assert!((duration - times[times.len() - 1]).abs() < 1e-9);
+    assert!(
+        duration <= 2.0 * lower_bound,
+        "{duration} s against a bound of {lower_bound} s"
+    );
+    // Gripper events: a grasp then a release per block, at phase boundaries.
+    let events = traj["events"].as_array().unwrap();
+    assert_eq!(events.len(), 6);
+    assert_eq!(events[0]["kind"], "grasp");
+    assert_eq!(events[1]["kind"], "release");
+    let starts: Vec<u64> = serde_json::from_value(traj["phase_starts"].clone()).unwrap();
+    assert_eq!(events[0]["point"].as_u64().unwrap(), starts[1]);
+    // Where the blocks ended, on the tray.
+    let finals = v["final_objects"].as_array().unwrap();
+    assert_eq!(finals.len(), 3);
+    assert!(finals.iter().all(|o| o["support"] == "tray"), "{finals:?}");
+    // trajectory.csv: time, then one column per joint, one row per point.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[0], "time_from_start");
+    assert_eq!(&header[1..], names.as_slice());
+    assert_eq!(lines.count(), points.len());
+}
+
+#[test]
+fn a_timeout_or_a_bad_scenario_says_so_in_plan_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("late");
+    let o = lgp(&[
+        "plan",
+        "scenarios/room_walls.toml",
+        "--timeout",
+        "0.001",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(v["status"], "timeout", "{v}");
+    assert_eq!(v["success"], false);
+    assert_eq!(v["failure"]["level"], "timeout");
+    assert!(!out.join("trajectory.csv").exists());
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("no verified plan (timeout)"), "{stdout}");
+    // A bad value is refused before planning.
+    let bad = lgp(&["plan", "scenarios/pick_place.toml", "--timeout", "0"]);
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--timeout must be a positive"));
+    // A scenario that cannot be loaded: one error line, and plan.json says invalid_input.
+    let broken = dir.path().join("broken.toml");
+    std::fs::write(&broken, "robot = 3\n").unwrap();
+    let out = dir.path().join("broken");
+    let o = lgp(&[
+        "plan",
+        broken.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
+    assert_eq!(v["status"], "invalid_input");
+    assert_eq!(v["failure"]["level"], "input");
+}
