@@ -260,6 +260,9 @@ pub struct Plan {
     pub metrics: Metrics,
     /// Why it failed, when it did (the last candidate's failure).
     pub failure: Option<Failure>,
+    /// Where every object starts: the scene's objects as this seed placed them (support as the
+    /// scene says).
+    pub initial_objects: Vec<FinalObject>,
     /// Where every object ends, in the verifier's world (empty when nothing was verified).
     pub final_objects: Vec<FinalObject>,
     /// The verifier's report of the returned trajectory.
@@ -304,6 +307,22 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         trajectory: None,
         metrics: Metrics::default(),
         failure: None,
+        initial_objects: task
+            .scene
+            .objects
+            .iter()
+            .map(|o| {
+                let p = o.world_from_object.translation.vector;
+                let x = o.world_from_object.rotation * nalgebra::Vector3::x();
+                FinalObject {
+                    name: o.name.clone(),
+                    position: [p.x, p.y, p.z],
+                    yaw: x.y.atan2(x.x),
+                    support: o.on.clone(),
+                    in_drawer: false,
+                }
+            })
+            .collect(),
         final_objects: Vec::new(),
         report: None,
     };

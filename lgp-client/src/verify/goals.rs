@@ -16,7 +16,7 @@ const OPEN: f64 = 0.01;
 /// A drawer less than this far open is closed, metres.
 const CLOSED: f64 = 0.005;
 
-/// Where an object ended (plan.json `final_objects`).
+/// Where an object rests (plan.json `initial_objects` and `final_objects`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FinalObject {
     /// The object.
