@@ -15,7 +15,7 @@ use nalgebra::{Point3, Vector3};
 use robots::collision::{first_collision, proximities};
 use robots::geometry::to_pose;
 use robots::ik::AxisAlignment;
-use robots::{CollisionWorld, FkState, IkOptions, IkSolver, Scene};
+use robots::{CollisionWorld, FkState, IkOptions, IkSolver, RobotModel, Scene};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -132,6 +132,33 @@ fn timed(
         .map(|a| Step::new(&a.name, &a.args).unwrap())
         .collect();
     lgp::timing::executable(model, &raw, &steps, None).unwrap()
+}
+
+/// A deterministic stream of numbers in [0, 1) (a linear congruential generator), for seeded
+/// searches of postures.
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Up to 20 000 postures from `from` with the arm's joints (from index `first`) drawn within
+/// their limits, seeded.
+fn arm_postures(model: &RobotModel, from: &[f64], first: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut next = uniform(seed);
+    (0..20_000)
+        .map(|_| {
+            let mut q = from.to_vec();
+            for (j, l) in model.limits().iter().enumerate().skip(first) {
+                q[j] = l.lower + next() * (l.upper - l.lower);
+            }
+            q
+        })
+        .collect()
 }
 
 fn describe(report: &VerifyReport) -> String {
@@ -318,21 +345,8 @@ fn a_carried_block_through_the_torso_names_the_link() {
     let g = model.link_shapes().find(|g| g.link == torso).unwrap();
     let (parry, local) = g.shape.to_parry().unwrap();
     let mut s = FkState::new(model);
-    let mut rng = 1_u64;
-    let mut next = || {
-        rng = rng
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (rng >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let into_torso = (0..20_000)
-        .map(|_| {
-            let mut q = c.lift.clone();
-            for (j, l) in model.limits().iter().enumerate().skip(4) {
-                q[j] = l.lower + next() * (l.upper - l.lower);
-            }
-            q
-        })
+    let into_torso = arm_postures(model, &c.lift, 4, 1)
+        .into_iter()
         .find(|q| {
             s.update(model, q);
             let hand = s.ee_position(model);
@@ -519,21 +533,8 @@ fn a_self_collision_is_found() {
     // a self-collision; the verifier must find it too.
     let empty = CollisionWorld::new();
     let mut s = FkState::new(model);
-    let mut rng = 7_u64;
-    let mut next = || {
-        rng = rng
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (rng >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let folded = (0..20_000)
-        .map(|_| {
-            let mut q = c.q0.clone();
-            for (j, l) in model.limits().iter().enumerate().skip(4) {
-                q[j] = l.lower + next() * (l.upper - l.lower);
-            }
-            q
-        })
+    let folded = arm_postures(model, &c.q0, 4, 7)
+        .into_iter()
         .find(|q| {
             s.update(model, q);
             first_collision(model, &mut s, &empty).is_some_and(|p| p.self_collision)
@@ -602,13 +603,7 @@ position = [0.9, -0.35, 0.95]
             .fold(0.0, f64::max)
     };
     let base = lgp::plan::start_configuration(task);
-    let mut rng = 11_u64;
-    let mut next = || {
-        rng = rng
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (rng >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut next = uniform(11);
     // One action whose target is far away, so that no contact is allowed (its switch fails,
     // which is not what is compared).
     let plan = actions(&[("pick", &["block", "table"])]);
