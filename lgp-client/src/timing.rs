@@ -44,6 +44,10 @@ pub const MAX_STEP_M: f64 = 0.05;
 /// Rounds of lowering speed caps where a finite-difference acceleration exceeds its limit.
 const REPAIR_ROUNDS: usize = 60;
 
+/// A speed cap is lowered a little past the ratio by which its acceleration exceeds its limit,
+/// so the repair settles in a few rounds rather than creeping towards the limit.
+const OVERSHOOT: f64 = 1.02;
+
 /// Relative slack on the limits when checking the profile (floating point).
 const SLACK: f64 = 1e-9;
 
@@ -345,7 +349,7 @@ pub fn parametrise(
                         &comps.acceleration,
                     ));
                     if stop_excess > 1.0 + SLACK {
-                        cap[k - 1] = cap[k - 1].min(x[k - 1] / stop_excess);
+                        cap[k - 1] = cap[k - 1].min(x[k - 1] / (OVERSHOOT * stop_excess));
                         lowered = true;
                     }
                 }
@@ -358,14 +362,18 @@ pub fn parametrise(
                         &comps.acceleration,
                     );
                     if e > 1.0 + SLACK {
-                        cap[k + 1] = cap[k + 1].min(x[k + 1] / e);
+                        cap[k + 1] = cap[k + 1].min(x[k + 1] / (OVERSHOOT * e));
                         lowered = true;
                     }
                     stop_excess = stop_excess.max(e);
                 }
             }
             if excess > 1.0 + SLACK {
-                cap[k] = cap[k].min(x[k] / excess);
+                // The jump between the two segments depends on the speeds at both of their
+                // ends: all three come down together.
+                for i in k.saturating_sub(1)..=(k + 1).min(n - 1) {
+                    cap[i] = cap[i].min(x[i] / (OVERSHOOT * excess));
+                }
                 lowered = true;
             }
             worst_excess = worst_excess.max(excess).max(stop_excess);

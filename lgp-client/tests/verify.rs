@@ -467,7 +467,12 @@ fn timing_over_the_limits_or_missing_is_refused() {
     }
     let r = verify_plan(&f.task, &plan, &fast, &VerifyOptions::default());
     assert!(
-        has(&r, IssueKind::Timing, &["over its limit"]),
+        has(&r, IssueKind::Timing, &["moves at", "over its limit"]),
+        "{}",
+        describe(&r)
+    );
+    assert!(
+        has(&r, IssueKind::Timing, &["accelerates at", "over its limit"]),
         "{}",
         describe(&r)
     );

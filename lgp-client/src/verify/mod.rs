@@ -13,8 +13,9 @@
 //!   [`VerifyOptions::max_point_step_m`] for the base (xy) and prismatic joints.
 //! - Timing: one `time_from_start` per point, 0 first, strictly increasing; every joint's speed
 //!   between consecutive points (the base's in the plane) within its limit
-//!   ([`robots::MotionLimits`]) plus [`VerifyOptions::velocity_tolerance`]; the gripper events,
-//!   when given, as the actions imply.
+//!   ([`robots::MotionLimits`]) plus [`VerifyOptions::velocity_tolerance`], and so are the
+//!   accelerations between segments (the robot stopping at every phase boundary); the gripper
+//!   events, when given, as the actions imply.
 //! - What a controller executes: linear interpolation in joint space between consecutive
 //!   points, checked at most [`VerifyOptions::max_step_m`] (base xy, prismatic joints, the end
 //!   effector and anything it holds) and [`VerifyOptions::max_step_rad`] apart, for joint
@@ -87,7 +88,7 @@ pub struct VerifyOptions {
     /// Largest step of the base (xy) or a prismatic joint between consecutive points, metres
     /// (default 0.05).
     pub max_point_step_m: f64,
-    /// Relative excess over a velocity limit still accepted (default 0.01).
+    /// Relative excess over a velocity or acceleration limit still accepted (default 0.01).
     pub velocity_tolerance: f64,
 }
 
@@ -509,6 +510,7 @@ fn executable(
             }
         }
     }
+    accelerations(model, traj, options, rec);
     // Gripper events, when the trajectory gives them.
     if !traj.events.is_empty() {
         let knob = task
@@ -541,6 +543,87 @@ fn executable(
                     say(expected.get(first))
                 ),
             );
+        }
+    }
+}
+
+/// Accelerations as a controller interpolating linearly in time sees them: between two
+/// segments, the change of velocity over the mean of their durations; at a phase boundary (the
+/// hand grasps or lets go there) the robot stops, so into it from the last segment's velocity
+/// over half that segment, and out of it likewise. Each within its limit plus
+/// [`VerifyOptions::velocity_tolerance`].
+fn accelerations(
+    model: &RobotModel,
+    traj: &Trajectory,
+    options: &VerifyOptions,
+    rec: &mut Recorder,
+) {
+    let times = &traj.time_from_start;
+    let n = traj.points.len();
+    if times.len() != n || n < 2 || times.windows(2).any(|w| !(w[1] > w[0])) {
+        return; // reported by the timing checks
+    }
+    let limits = model.motion_limits();
+    let tol = 1.0 + options.velocity_tolerance;
+    let names = model.joint_names();
+    let velocity = |k: usize| -> Vec<f64> {
+        let dt = times[k + 1] - times[k];
+        traj.points[k + 1]
+            .iter()
+            .zip(&traj.points[k])
+            .map(|(b, a)| (b - a) / dt)
+            .collect()
+    };
+    let zero = vec![0.0; model.dof()];
+    let phase_of = |i: usize| traj.phase_starts.iter().rposition(|&s| s <= i).unwrap_or(0);
+    let stop = |k: usize| k == 0 || k == n - 1 || traj.phase_starts.contains(&k);
+    let check = |k: usize, from: &[f64], to: &[f64], dt: f64, rec: &mut Recorder| {
+        let base = (to[0] - from[0]).hypot(to[1] - from[1]) / dt;
+        let mut over = None;
+        if base > limits.base_acceleration() * tol {
+            over = Some(format!(
+                "the base accelerates at {base:.3} m/s^2 at point {k}, over its limit {:.3}",
+                limits.base_acceleration()
+            ));
+        }
+        for j in 2..from.len() {
+            let a = (to[j] - from[j]).abs() / dt;
+            if a > limits.acceleration[j] * tol && over.is_none() {
+                over = Some(format!(
+                    "{} accelerates at {a:.3} at point {k}, over its limit {:.3}",
+                    names[j], limits.acceleration[j]
+                ));
+            }
+        }
+        if let Some(m) = over {
+            rec.stretch(
+                IssueKind::Timing,
+                phase_of(k),
+                (k, 0.0),
+                base_of(traj.points.get(k)),
+                &format!("accel/{k}"),
+                m,
+                0.0,
+            );
+        }
+    };
+    for k in 0..n {
+        if stop(k) {
+            if k > 0 {
+                check(
+                    k,
+                    &velocity(k - 1),
+                    &zero,
+                    0.5 * (times[k] - times[k - 1]),
+                    rec,
+                );
+            }
+            if k + 1 < n {
+                check(k, &zero, &velocity(k), 0.5 * (times[k + 1] - times[k]), rec);
+            }
+        } else {
+            let dt = 0.5 * (times[k + 1] - times[k - 1]);
+            check(k, &velocity(k - 1), &velocity(k), dt, rec);
         }
     }
 }
