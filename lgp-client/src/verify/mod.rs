@@ -560,7 +560,9 @@ fn accelerations(
 ) {
     let times = &traj.time_from_start;
     let n = traj.points.len();
-    let increasing = times.windows(2).all(|w| (w[1] - w[0]).is_finite() && w[1] > w[0]);
+    let increasing = times
+        .windows(2)
+        .all(|w| (w[1] - w[0]).is_finite() && w[1] > w[0]);
     if times.len() != n || n < 2 || !increasing {
         return; // reported by the timing checks
     }
