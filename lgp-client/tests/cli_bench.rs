@@ -3,20 +3,11 @@
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn lgp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lgp"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("runs lgp")
-}
+use common::{lgp, root};
+use std::path::Path;
+use std::process::Output;
 
 const REQUIRED: [&str; 20] = [
     "scenario",

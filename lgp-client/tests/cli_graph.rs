@@ -4,20 +4,9 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use common::{lgp, root};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn lgp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lgp"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("runs lgp")
-}
+use std::process::Output;
 
 #[test]
 fn pick_place_graph_before_and_after() {

@@ -1,32 +1,23 @@
 //! `lgp import-rai`: a rai scene becomes a scenario file that loads; unsupported input exits 1
 //! with one line naming the file and line; usage errors exit 2.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
+
+use common::{lgp, root, stderr};
+use std::path::PathBuf;
 
 use reach_server::Workspace;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn lgp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lgp"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("runs lgp")
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 fn real(rel: &str) -> Option<PathBuf> {
     let path = root().join("../shared/scenes/real").join(rel);
     if path.is_file() {
         Some(path)
     } else {
+        assert!(
+            std::env::var_os("RLGP_REQUIRE_SHARED").is_none(),
+            "{} is missing and RLGP_REQUIRE_SHARED is set",
+            path.display()
+        );
         eprintln!("note: {} does not exist; skipped", path.display());
         None
     }

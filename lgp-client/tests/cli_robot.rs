@@ -1,19 +1,9 @@
 //! `lgp robot inspect|ik`: the JSON contract scripts rely on, exit codes, and readable errors.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn lgp(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lgp"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("runs lgp")
-}
+use common::lgp;
+use std::process::Output;
 
 fn json(out: &Output) -> serde_json::Value {
     assert!(

@@ -16,12 +16,18 @@ fn repo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The shared folder of rai files, beside the repository; `None` (with a note) when absent.
+/// The shared folder of rai files, beside the repository; `None` (with a note) when absent, a
+/// failed test when `RLGP_REQUIRE_SHARED` is set (as CI does).
 fn real() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes/real");
     if dir.is_dir() {
         Some(dir)
     } else {
+        assert!(
+            std::env::var_os("RLGP_REQUIRE_SHARED").is_none(),
+            "{} is missing and RLGP_REQUIRE_SHARED is set",
+            dir.display()
+        );
         eprintln!(
             "note: {} does not exist; the rai import tests over it are skipped",
             dir.display()

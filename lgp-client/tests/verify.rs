@@ -4,7 +4,9 @@
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::root;
 
 use lgp::actions::{PlanAction, Step};
 use lgp::svg::plan_svg;
@@ -16,10 +18,6 @@ use robots::collision::{first_collision, proximities};
 use robots::geometry::to_pose;
 use robots::ik::AxisAlignment;
 use robots::{CollisionWorld, FkState, IkOptions, IkSolver, RobotModel, Scene};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
 
 /// A task from a scene body (boxes, trays, objects) with the PR2, the pick-and-place domain
 /// and `goal`, written to a temporary scenario file.

@@ -149,15 +149,26 @@ fn hsr_ik_solves_random_reachable_targets() {
     assert!(rate >= 0.98, "success {rate}");
 }
 
+/// A real URDF from `../shared/robots/real`; `None` (with a note) when it is absent, and a
+/// failed test instead when `RLGP_REQUIRE_SHARED` is set (CI sets it: there the folder is
+/// beside the clone, so a missing file is a broken checkout, not a skip).
 fn real(file: &str) -> Option<PathBuf> {
     let p = root().join("../shared/robots/real").join(file);
-    p.exists().then_some(p)
+    if p.exists() {
+        return Some(p);
+    }
+    assert!(
+        std::env::var_os("RLGP_REQUIRE_SHARED").is_none(),
+        "{} is missing and RLGP_REQUIRE_SHARED is set",
+        p.display()
+    );
+    eprintln!("note: {} does not exist; skipped", p.display());
+    None
 }
 
 #[test]
 fn real_pr2_urdf_loads_unchanged() {
     let Some(path) = real("pr2/pr2.urdf") else {
-        eprintln!("../shared/robots/real not present: skipped");
         return;
     };
     let m = RobotModel::load(
@@ -182,7 +193,6 @@ fn real_pr2_urdf_loads_unchanged() {
 #[test]
 fn real_hsr_urdf_loads_unchanged() {
     let Some(path) = real("hsrb/hsrb4s.urdf") else {
-        eprintln!("../shared/robots/real not present: skipped");
         return;
     };
     let m = RobotModel::load(

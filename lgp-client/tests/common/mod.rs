@@ -1,8 +1,31 @@
-//! Shared by the integration tests that talk to a real reach-server.
+//! Shared by the integration tests: the `lgp` binary run from the repository root, and the
+//! real reach-server on 127.0.0.1 (port 0). Each test crate uses part of it.
+#![allow(dead_code)]
 
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 use std::sync::Arc;
 
 use reach_server::Engine;
+
+/// The repository root (scenario paths in the tests are relative to it).
+pub(crate) fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Runs the `lgp` binary that cargo built for this test, from the repository root.
+pub(crate) fn lgp(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lgp"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("runs lgp")
+}
+
+/// A run's standard error, as text.
+pub(crate) fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
 
 /// The real reach-server service for `engine`, on 127.0.0.1 (port 0) in a background thread
 /// with its own tokio runtime. Dropping it stops the service and joins the thread.
