@@ -431,7 +431,8 @@ impl<'m> Collider<'m> {
     }
 
     /// Whether the robot collides (world or self) at `q`, named with its depth when it does.
-    /// Pairs in `relax` may penetrate down to `min(0, required) - slack`.
+    /// Pairs in `relax` that overlap at a fixed end (required below 0) may go `slack` deeper; the
+    /// others may not intersect.
     pub(crate) fn robot_collision(
         &mut self,
         scene: &PhaseScene,
@@ -447,7 +448,13 @@ impl<'m> Collider<'m> {
         let bounds: Vec<Relaxed> = relax
             .iter()
             .map(|r| Relaxed {
-                required: r.required.min(0.0) - slack,
+                // Only a pair that overlaps at a fixed end may overlap (a little deeper) on
+                // the way; one required to keep a distance must not intersect at all.
+                required: if r.required < 0.0 {
+                    r.required - slack
+                } else {
+                    0.0
+                },
                 ..*r
             })
             .collect();

@@ -583,6 +583,21 @@ struct PhaseCheck {
     colliding: Vec<(usize, f64)>,
 }
 
+/// The slack a contact gets below its requirement: `slack`, but never so much that a pair
+/// required to stay clear (required distance 0 or more) may overlap. Only a pair that already
+/// overlaps at a fixed end of the phase (required below 0) may go `slack` deeper. With the
+/// whole slack, a pair that came within the margin at an end (a finger 2 mm from the block it
+/// is about to grasp, at the start of the straight approach) was accepted 1 mm deep at a point
+/// or between points, which the verifier rejects: pick_place seed 98 then tried fresh stances
+/// and drove 5.6 m instead of 1.2 m.
+fn contact_slack(c: &Contact, slack: f64) -> f64 {
+    if c.required < 0.0 {
+        slack
+    } else {
+        slack.min(c.required)
+    }
+}
+
 /// Checks a solved phase: clearance at its points (`margin`), intersection and carried-object
 /// penetration at the states between them (dense).
 fn check_phase(
@@ -598,7 +613,7 @@ fn check_phase(
     let margin = options.margin;
     let mut worst: Option<(usize, Contact)> = None;
     let mut consider = |step: usize, c: Contact, slack: f64| -> bool {
-        if c.deficit() <= slack {
+        if c.deficit() <= contact_slack(&c, slack) {
             return false;
         }
         if worst
@@ -903,6 +918,27 @@ impl Nlp for PhaseNlp<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_slack_never_lets_a_pair_that_must_stay_clear_overlap() {
+        let contact = |distance: f64, required: f64| Contact {
+            distance,
+            required,
+            pair: "finger | block".into(),
+        };
+        let accepted = |c: &Contact| c.deficit() <= contact_slack(c, 0.003);
+        // Required to keep 1 cm: 8 mm passes (within the 3 mm slack), 6 mm does not.
+        assert!(accepted(&contact(0.008, 0.01)));
+        assert!(!accepted(&contact(0.006, 0.01)));
+        // Came within 2 mm at a fixed end: the slack stops at touching, never below.
+        assert!(accepted(&contact(0.0, 0.002)));
+        assert!(!accepted(&contact(-0.001, 0.002)));
+        assert!(!accepted(&contact(-0.0005, 0.0)));
+        // Overlapping 1 mm at a fixed end already (fingers round what was let go of): 3 mm
+        // deeper is accepted on the way, not more.
+        assert!(accepted(&contact(-0.0035, -0.001)));
+        assert!(!accepted(&contact(-0.0045, -0.001)));
+    }
 
     #[test]
     fn resampling_is_even_along_the_polyline() {
