@@ -10,13 +10,17 @@
 
 use nalgebra::{Isometry3, Matrix3xX, Point3, Translation3, UnitQuaternion, Vector3};
 
+use parry3d_f64::bounding_volume::Aabb;
+use parry3d_f64::math::Pose;
+
+use crate::geometry::to_pose;
 use crate::model::{Motion, RobotModel};
 
 /// World poses of the moving frames for one configuration (scratch; reuse it across calls).
 #[derive(Debug, Clone)]
 pub struct FkState {
     pub(crate) frames: Vec<Isometry3<f64>>,
-    pub(crate) geoms: crate::collision::GeometryCache,
+    pub(crate) geoms: GeometryCache,
 }
 
 impl FkState {
@@ -154,6 +158,31 @@ impl RobotModel {
     /// Frame index a link is attached to.
     pub fn link_frame(&self, link: usize) -> usize {
         self.links[link].frame
+    }
+}
+
+/// Per-configuration world poses and AABBs of the robot's geometries (part of [`FkState`]).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct GeometryCache {
+    pub(crate) poses: Vec<Pose>,
+    pub(crate) aabbs: Vec<Aabb>,
+    pub(crate) valid: bool,
+}
+
+impl FkState {
+    /// World poses and AABBs of every collision geometry, computed once per configuration.
+    pub(crate) fn geometry<'a>(&'a mut self, model: &RobotModel) -> &'a GeometryCache {
+        if !self.geoms.valid {
+            self.geoms.poses.clear();
+            self.geoms.aabbs.clear();
+            for g in &model.geometries {
+                let pose = to_pose(&(self.frames[g.frame] * g.frame_from_shape));
+                self.geoms.aabbs.push(g.parry.compute_aabb(&pose));
+                self.geoms.poses.push(pose);
+            }
+            self.geoms.valid = true;
+        }
+        &self.geoms
     }
 }
 

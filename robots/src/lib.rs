@@ -23,12 +23,19 @@
 //! # What this crate is not
 //! It has no transport, no storage and no planner: it is plain synchronous Rust.
 
+/// Number of virtual base joints at the front of `q`.
+pub const BASE_DOF: usize = 3;
+/// Names of the virtual base joints.
+pub const BASE_JOINT_NAMES: [&str; BASE_DOF] = ["base_x", "base_y", "base_yaw"];
+
 pub mod collision;
 pub mod error;
 pub mod geometry;
 pub mod ik;
 pub mod kinematics;
 pub mod limits;
+pub mod links;
+mod load;
 pub mod model;
 pub mod scene;
 

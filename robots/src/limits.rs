@@ -20,7 +20,7 @@ use std::collections::HashMap;
 
 use serde::Deserialize;
 
-use crate::model::BASE_DOF;
+use crate::BASE_DOF;
 
 /// Used where a joint has no velocity limit anywhere (the URDF gives 0 and robot.toml none),
 /// rad/s or m/s, with a load warning.

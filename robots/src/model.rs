@@ -28,15 +28,12 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::Deserialize;
 
-use crate::collision::{self, LinkGeometry};
 use crate::error::RobotError;
 use crate::geometry::{Shape, hash_isometry};
 use crate::limits::{LimitsToml, MotionLimits};
+use crate::links::{self, LinkGeometry};
 
-/// Number of virtual base joints at the front of `q`.
-pub const BASE_DOF: usize = 3;
-/// Names of the virtual base joints.
-pub const BASE_JOINT_NAMES: [&str; BASE_DOF] = ["base_x", "base_y", "base_yaw"];
+pub use crate::{BASE_DOF, BASE_JOINT_NAMES};
 
 /// How a configuration variable behaves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -154,9 +151,9 @@ pub struct RobotModel {
 
 #[derive(Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-struct RobotToml {
+pub(crate) struct RobotToml {
     name: Option<String>,
-    urdf: PathBuf,
+    pub(crate) urdf: PathBuf,
     ee_link: Option<String>,
     #[serde(default)]
     base: BaseToml,
@@ -274,77 +271,10 @@ fn all_finite(v: &[f64]) -> bool {
 }
 
 impl RobotModel {
-    /// Loads a robot from a robot directory (holding `robot.toml`), a `robot.toml` file, or a bare
-    /// URDF file (then `options.ee_link` names the end effector).
-    ///
-    /// # Errors
-    /// [`RobotError`] naming the file, the element and the problem.
-    pub fn load(path: &Path, options: &LoadOptions) -> Result<RobotModel, RobotError> {
-        let toml_path = if path.is_dir() {
-            Some(path.join("robot.toml"))
-        } else if path.extension().is_some_and(|e| e == "toml") {
-            Some(path.to_path_buf())
-        } else {
-            None
-        };
-        match toml_path {
-            Some(toml_path) => {
-                let text =
-                    std::fs::read_to_string(&toml_path).map_err(|source| RobotError::Io {
-                        path: toml_path.clone(),
-                        source,
-                    })?;
-                let config: RobotToml = toml::from_str(&text).map_err(|e| RobotError::Config {
-                    path: toml_path.clone(),
-                    message: describe_toml_error(&text, &e),
-                })?;
-                let dir = toml_path.parent().unwrap_or(Path::new("."));
-                let urdf_path = dir.join(&config.urdf);
-                Self::build(&urdf_path, Some(&toml_path), config, options)
-            }
-            None => {
-                let config = RobotToml {
-                    urdf: path.to_path_buf(),
-                    ..RobotToml::default()
-                };
-                Self::build(path, None, config, options)
-            }
-        }
-    }
-
-    /// Builds a model from URDF text (for tests and embedded descriptions); `ee_link` is required.
-    pub fn from_urdf_str(urdf: &str, ee_link: &str) -> Result<RobotModel, RobotError> {
-        let path = PathBuf::from("<string>");
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| RobotError::Urdf {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
-        let config = RobotToml {
-            urdf: path.clone(),
-            ee_link: Some(ee_link.to_string()),
-            ..RobotToml::default()
-        };
-        Self::from_parsed(&path, None, robot, config, &LoadOptions::default())
-    }
-
-    fn build(
-        urdf_path: &Path,
-        toml_path: Option<&Path>,
-        config: RobotToml,
-        options: &LoadOptions,
-    ) -> Result<RobotModel, RobotError> {
-        let text = std::fs::read_to_string(urdf_path).map_err(|source| RobotError::Io {
-            path: urdf_path.to_path_buf(),
-            source,
-        })?;
-        let robot = urdf_rs::read_from_string(&text).map_err(|e| RobotError::Urdf {
-            path: urdf_path.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        Self::from_parsed(urdf_path, toml_path, robot, config, options)
-    }
-
-    fn from_parsed(
+    /// The model of `robot` (parsed from `urdf_path`) with `config` (read from `toml_path`):
+    /// links, joints, limits and link geometry, before [`crate::load`] drops the self-collision
+    /// pairs that touch at rest.
+    pub(crate) fn from_parsed(
         urdf_path: &Path,
         toml_path: Option<&Path>,
         robot: urdf_rs::Robot,
@@ -843,7 +773,7 @@ impl RobotModel {
                         let scale = scale
                             .map(|s| Vector3::from(*s))
                             .unwrap_or(Vector3::repeat(1.0));
-                        match collision::load_mesh_hull(filename, &urdf_dir, &search, &scale) {
+                        match links::load_mesh_hull(filename, &urdf_dir, &search, &scale) {
                             Ok(points) => Shape::Convex { points },
                             Err(why) => {
                                 warnings.push(format!(
@@ -921,7 +851,7 @@ impl RobotModel {
         let hand_links = hand_links(&config.grasp, &links, ee)
             .map_err(|m| invalid(&cfg_path, "[grasp] hand_links".into(), m))?;
         let name = config.name.clone().unwrap_or_else(|| robot.name.clone());
-        let mut model = RobotModel {
+        let model = RobotModel {
             name,
             source: cfg_path,
             joint_names,
@@ -937,36 +867,10 @@ impl RobotModel {
             motion,
             hand_links,
         };
-        model.drop_pairs_colliding_at_rest();
         for w in &model.warnings {
             tracing::warn!("{}: {w}", upath.display());
         }
         Ok(model)
-    }
-
-    /// Removes self-collision pairs that already touch at the rest posture: with primitive
-    /// approximations such pairs overlap by construction (the SRDF "default" rule), and checking
-    /// them would make every configuration invalid.
-    fn drop_pairs_colliding_at_rest(&mut self) {
-        let mut state = crate::FkState::new(self);
-        let rest = self.rest.clone();
-        state.update(self, &rest);
-        let colliding: Vec<(usize, usize)> = self
-            .self_pairs
-            .iter()
-            .copied()
-            .filter(|&(a, b)| collision::geometries_intersect(self, &state, a, b))
-            .collect();
-        for &(a, b) in &colliding {
-            let (la, lb) = (
-                &self.links[self.geometries[a].link].name,
-                &self.links[self.geometries[b].link].name,
-            );
-            tracing::debug!(
-                "self-collision pair {la} / {lb} overlaps at the rest posture: not checked"
-            );
-        }
-        self.self_pairs.retain(|p| !colliding.contains(p));
     }
 
     /// Robot name.
@@ -1151,6 +1055,15 @@ impl RobotModel {
 }
 
 impl RobotToml {
+    /// The settings of a bare URDF: every default, with the end effector when given.
+    pub(crate) fn for_urdf(urdf: PathBuf, ee_link: Option<String>) -> RobotToml {
+        RobotToml {
+            urdf,
+            ee_link,
+            ..RobotToml::default()
+        }
+    }
+
     fn mesh_search(&self) -> &[PathBuf] {
         &self.collision.mesh_search_path
     }
@@ -1213,7 +1126,7 @@ fn ee_candidates(robot: &urdf_rs::Robot) -> Vec<String> {
     c
 }
 
-fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
+pub(crate) fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
     match e.span() {
         Some(span) => {
             let before = &text[..span.start.min(text.len())];
