@@ -89,6 +89,21 @@ impl<'a> Ctx<'a> {
         }
     }
 
+    /// The same candidate with `options` (for the finer-checked retry of [`candidate`]).
+    fn with_options<'b>(&'b self, options: &'b PlanOptions) -> Ctx<'b> {
+        Ctx {
+            task: self.task,
+            candidate: self.candidate,
+            steps: self.steps.clone(),
+            q0: self.q0,
+            ee0: self.ee0,
+            oracle: self.oracle,
+            options,
+            drawer: self.drawer,
+            deadline: self.deadline,
+        }
+    }
+
     /// `Err` with a timeout failure once the deadline has passed.
     pub(crate) fn check_deadline(&self) -> Result<(), Box<Rejected>> {
         if self.deadline.is_some_and(|d| Instant::now() >= d) {
@@ -189,16 +204,37 @@ const STANCE_HEADINGS: u64 = 8;
 /// up to [`PlanOptions::keyframe_restarts`] times with a fresh stance for keyframe `f`: its IK
 /// guess starts from a random heading round the target instead of from the previous keyframe (a
 /// local optimiser that starts beside the wrong table edge stays there).
+///
+/// The first time the verifier rejects a path for a graze (a collision at most
+/// [`GRAZE_DEPTH`] deep), the same attempt is first solved again with the optimiser's dense
+/// checks at [`FINER_CHECKS`] times its spacing, finer than the verifier's: the optimiser's
+/// 1 cm / 1 degree misses what lies between its checked states, and a fresh stance for a graze
+/// drives the base further than needed.
 pub(crate) fn candidate(ctx: &Ctx<'_>, stats: &mut GeometricStats) -> Result<Done, Box<Rejected>> {
     let mut restart = None;
     let mut attempt = 0;
+    let mut refined = false;
+    let finer = finer_checks(ctx.options);
     loop {
         ctx.check_deadline()?;
         let first_trial = Some(attempt as u64 + 1);
-        let failure = match attempt::run(ctx, stats, restart, first_trial) {
+        let mut failure = match attempt::run(ctx, stats, restart, first_trial) {
             Ok(done) => return Ok(shorter_stance(ctx, stats, done, attempt)),
             Err(f) => f,
         };
+        if !refined && is_graze(&failure) {
+            refined = true;
+            tracing::info!(
+                "{} ({}); solving the path again with finer checks",
+                failure.failure.level,
+                failure.failure.reason
+            );
+            ctx.check_deadline()?;
+            failure = match attempt::run(&ctx.with_options(&finer), stats, restart, first_trial) {
+                Ok(done) => return Ok(shorter_stance(ctx, stats, done, attempt)),
+                Err(f) => f,
+            };
+        }
         let level = failure.failure.level;
         if !(level.retried() && attempt < ctx.options.keyframe_restarts) {
             return Err(failure);
@@ -219,6 +255,33 @@ pub(crate) fn candidate(ctx: &Ctx<'_>, stats: &mut GeometricStats) -> Result<Don
             headings: 1,
         });
     }
+}
+
+/// A verifier's collision at most this deep (metres) is a graze that finer checks of the
+/// optimiser may remove ([`candidate`]).
+const GRAZE_DEPTH: f64 = 0.003;
+/// The finer-checked retry divides the optimiser's dense-check spacing by this: 2.5 mm and
+/// 0.25 degree by default, finer than the verifier's 5 mm and 0.5 degree.
+const FINER_CHECKS: f64 = 4.0;
+
+/// `options` with the optimiser's dense checks [`FINER_CHECKS`] times finer.
+fn finer_checks(options: &PlanOptions) -> PlanOptions {
+    let mut fine = options.clone();
+    fine.optim.check_linear /= FINER_CHECKS;
+    fine.optim.check_angular /= FINER_CHECKS;
+    fine
+}
+
+/// Whether the verifier rejected the attempt only for collisions no deeper than
+/// [`GRAZE_DEPTH`].
+fn is_graze(r: &Rejected) -> bool {
+    r.failure.level == FailureLevel::Verify
+        && r.report.as_ref().is_some_and(|report| {
+            !report.issues.is_empty()
+                && report.issues.iter().all(|i| {
+                    i.kind == crate::verify::IssueKind::Collision && i.depth <= GRAZE_DEPTH
+                })
+        })
 }
 
 /// A verified solution whose phase `p` needed the graph's detour (its straight line ran into
@@ -310,4 +373,76 @@ pub(crate) fn fresh_stance(
         headings: STANCE_HEADINGS,
     };
     attempt::run(&ctx.without_graph(), stats, Some(fresh), None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::{Issue, IssueKind};
+
+    fn rejected(level: FailureLevel, issues: &[(IssueKind, f64)]) -> Rejected {
+        let issues = issues
+            .iter()
+            .map(|&(kind, depth)| Issue {
+                kind,
+                phase: 0,
+                point_index: 0,
+                t: 0.0,
+                until_point: 0,
+                until_t: 0.0,
+                message: String::new(),
+                base_xy: [0.0, 0.0],
+                depth,
+            })
+            .collect();
+        Rejected {
+            failure: Failure::new(level, Some(0), "x".into()),
+            trajectory: None,
+            report: Some(VerifyReport {
+                ok: false,
+                checked_states: 1,
+                issues,
+                goal_holds: false,
+                goal_reason: None,
+                final_objects: Vec::new(),
+            }),
+        }
+    }
+
+    #[test]
+    fn only_shallow_collisions_are_grazes() {
+        use IssueKind::{Collision, Timing};
+        assert!(is_graze(&rejected(
+            FailureLevel::Verify,
+            &[(Collision, 0.0004)]
+        )));
+        assert!(is_graze(&rejected(
+            FailureLevel::Verify,
+            &[(Collision, 0.001), (Collision, GRAZE_DEPTH)]
+        )));
+        // One deep collision, another kind of issue, no issue, or another level: not a graze.
+        assert!(!is_graze(&rejected(
+            FailureLevel::Verify,
+            &[(Collision, 0.001), (Collision, 0.02)]
+        )));
+        assert!(!is_graze(&rejected(
+            FailureLevel::Verify,
+            &[(Collision, 0.001), (Timing, 0.0)]
+        )));
+        assert!(!is_graze(&rejected(FailureLevel::Verify, &[])));
+        assert!(!is_graze(&rejected(
+            FailureLevel::Path,
+            &[(Collision, 0.001)]
+        )));
+    }
+
+    #[test]
+    fn the_finer_retry_checks_finer_than_the_verifier() {
+        let options = PlanOptions::default();
+        let fine = finer_checks(&options);
+        assert!(fine.optim.check_linear < options.verify.max_step_m);
+        assert!(fine.optim.check_angular < options.verify.max_step_rad);
+        assert!(options.optim.check_linear > options.verify.max_step_m);
+        assert_eq!(fine.verify, options.verify);
+    }
 }

@@ -1,6 +1,7 @@
 //! Shared by the integration tests: the `lgp` binary run from the repository root, and the
 //! real reach-server on 127.0.0.1 (port 0). Each test crate uses part of it.
-#![allow(dead_code)]
+#![allow(dead_code)] // each test crate uses part of it
+#![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
