@@ -139,6 +139,11 @@ pub struct OptimOptions {
     pub check_linear: f64,
     /// Dense check resolution for angles, radians (default 1 degree).
     pub check_angular: f64,
+    /// Clearance every densely checked state between the points must keep, metres (default 0:
+    /// not intersecting is enough). With it above half of how far a link moves between two
+    /// checked states, nothing can pass into a body between them unseen; the planner's retry
+    /// after a verifier's graze sets it.
+    pub dense_clearance: f64,
     /// Weight of base x and y in `W`, per m^2 (default 4).
     pub base_weight: f64,
     /// Weight of base yaw in `W`, per rad^2 (default 2).
@@ -179,6 +184,7 @@ impl Default for OptimOptions {
             max_refinements: 3,
             check_linear: 0.01,
             check_angular: 1f64.to_radians(),
+            dense_clearance: 0.0,
             base_weight: 4.0,
             yaw_weight: 2.0,
             joint_weight: 1.0,
@@ -370,6 +376,7 @@ fn check_options(options: &OptimOptions) -> Result<(), OptimFailure> {
     let non_negative = [
         ("margin", options.margin),
         ("clearance_tolerance", options.clearance_tolerance),
+        ("dense_clearance", options.dense_clearance),
         ("base_weight", options.base_weight),
         ("yaw_weight", options.yaw_weight),
         ("joint_weight", options.joint_weight),

@@ -659,6 +659,19 @@ fn check_phase(
             if let Some(c) = collider.robot_collision(scene, &q, &relax, tol) {
                 bad |= consider(step, c, 0.0);
             }
+            if !bad && options.dense_clearance > 0.0 {
+                let clear = options.dense_clearance;
+                let near: Vec<Relaxed> = relax
+                    .iter()
+                    .map(|r| Relaxed {
+                        required: r.required.min(clear),
+                        ..*r
+                    })
+                    .collect();
+                if let Some(c) = collider.worst_robot(scene, &q, clear, clear, &near) {
+                    bad |= consider(step, c, 0.0);
+                }
+            }
             if scene.carried.is_some() {
                 let bounds: Vec<f64> = object_bounds(ends, s, margin, options.contact_ramp)
                     .into_iter()

@@ -207,9 +207,9 @@ const STANCE_HEADINGS: u64 = 8;
 ///
 /// The first time the verifier rejects a path for a graze (a collision at most
 /// [`GRAZE_DEPTH`] deep), the same attempt is first solved again with the optimiser's dense
-/// checks at [`FINER_CHECKS`] times its spacing, finer than the verifier's: the optimiser's
-/// 1 cm / 1 degree misses what lies between its checked states, and a fresh stance for a graze
-/// drives the base further than needed.
+/// checks at [`FINER_CHECKS`] times its spacing, finer than the verifier's, each checked state
+/// [`FINER_CLEARANCE`] clear: the optimiser's 1 cm / 1 degree misses what lies between its
+/// checked states, and a fresh stance for a graze drives the base further than needed.
 pub(crate) fn candidate(ctx: &Ctx<'_>, stats: &mut GeometricStats) -> Result<Done, Box<Rejected>> {
     let mut restart = None;
     let mut attempt = 0;
@@ -264,11 +264,17 @@ const GRAZE_DEPTH: f64 = 0.003;
 /// 0.25 degree by default, finer than the verifier's 5 mm and 0.5 degree.
 const FINER_CHECKS: f64 = 4.0;
 
-/// `options` with the optimiser's dense checks [`FINER_CHECKS`] times finer.
+/// The clearance the finer-checked retry asks of every densely checked state, metres: more
+/// than half of what a link moves between two of them at its spacing.
+const FINER_CLEARANCE: f64 = 0.002;
+
+/// `options` with the optimiser's dense checks [`FINER_CHECKS`] times finer, each state
+/// [`FINER_CLEARANCE`] clear.
 fn finer_checks(options: &PlanOptions) -> PlanOptions {
     let mut fine = options.clone();
     fine.optim.check_linear /= FINER_CHECKS;
     fine.optim.check_angular /= FINER_CHECKS;
+    fine.optim.dense_clearance = fine.optim.dense_clearance.max(FINER_CLEARANCE);
     fine
 }
 
@@ -443,6 +449,7 @@ mod tests {
         assert!(fine.optim.check_linear < options.verify.max_step_m);
         assert!(fine.optim.check_angular < options.verify.max_step_rad);
         assert!(options.optim.check_linear > options.verify.max_step_m);
+        assert!(fine.optim.dense_clearance > 0.0 && options.optim.dense_clearance == 0.0);
         assert_eq!(fine.verify, options.verify);
     }
 }

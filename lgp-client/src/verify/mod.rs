@@ -1083,7 +1083,7 @@ impl<'m> Walker<'m> {
         for seg in start..end {
             let (a, b) = (&traj.points[seg], &traj.points[seg + 1]);
             let ts = match self.samples(world, a, b) {
-                Ok(ts) => ts,
+                Ok(ts) => self.certify(world, a, b, &ts),
                 Err(m) => {
                     rec.issue(
                         IssueKind::Malformed,
@@ -1170,6 +1170,59 @@ impl<'m> Walker<'m> {
         let hand = self.ee_at(a);
         let _ = world.follow(&hand);
         Ok(ts)
+    }
+
+    /// `ts` (fractions along `a -> b`) with more states wherever a link other than the hand could
+    /// pass into a body that stays where it is between two of them unseen: the interval is
+    /// halved, up to [`CERTIFY_LEVELS`] times, until the two ends' distances to every such body
+    /// add up to at least how far the link moves in between (then nothing of it can have
+    /// touched the body there), or the interval is a 2^-[`CERTIFY_LEVELS`] part of one step.
+    /// Sampling alone missed a lift link passing 1.3 mm into a drawer wall's edge between two
+    /// states 5 mm apart. The hand links are left to the sampling, which bounds the hand's
+    /// motion, since they may touch what they grasp.
+    fn certify(&mut self, world: &World, a: &[f64], b: &[f64], ts: &[f64]) -> Vec<f64> {
+        let still = stationary(world);
+        if still.is_empty() || ts.len() < 2 {
+            return ts.to_vec();
+        }
+        let mut out = Vec::with_capacity(ts.len());
+        let mut prev = (ts[0], self.placement(a, b, ts[0]));
+        out.push(ts[0]);
+        for &t in &ts[1..] {
+            let next = (t, self.placement(a, b, t));
+            self.split(a, b, (&prev, &next), &still, 0, &mut out);
+            out.push(t);
+            prev = next;
+        }
+        out
+    }
+
+    /// The robot's geometries at fraction `t` along `a -> b`.
+    fn placement(&mut self, a: &[f64], b: &[f64], t: f64) -> solids::Placement {
+        let q: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect();
+        self.state.update(self.model, &q);
+        self.robot.update(&self.state);
+        self.robot.placement()
+    }
+
+    /// [`Walker::certify`] on one interval: the states it needs strictly inside, in order.
+    fn split(
+        &mut self,
+        a: &[f64],
+        b: &[f64],
+        (lo, hi): (&(f64, solids::Placement), &(f64, solids::Placement)),
+        still: &[&Solid],
+        level: usize,
+        out: &mut Vec<f64>,
+    ) {
+        if level >= CERTIFY_LEVELS || !self.robot.may_pass_into((&lo.1, &hi.1), still, &self.hand) {
+            return;
+        }
+        let mid = 0.5 * (lo.0 + hi.0);
+        let m = (mid, self.placement(a, b, mid));
+        self.split(a, b, (lo, &m), still, level + 1, out);
+        out.push(mid);
+        self.split(a, b, (&m, hi), still, level + 1, out);
     }
 
     /// Every failure at configuration `q`.
@@ -1387,6 +1440,28 @@ impl<'m> Walker<'m> {
             Ok(None) => {}
         }
     }
+}
+
+/// Halvings [`Walker::certify`] gives an interval between two sampled states at most.
+const CERTIFY_LEVELS: usize = 8;
+
+/// What stays where it is while the hand moves: the static bodies, the drawer unless it is
+/// held, and the objects neither held nor riding in the held drawer.
+fn stationary(world: &World) -> Vec<&Solid> {
+    let drawer_held = matches!(world.held, Held::Drawer { .. });
+    let mut out: Vec<&Solid> = world.statics.iter().collect();
+    if let Some(d) = &world.drawer
+        && !drawer_held
+    {
+        out.extend(d.parts.iter().chain(std::iter::once(&d.knob)));
+    }
+    for (i, o) in world.objects.iter().enumerate() {
+        let moves = world.holds_object(i) || (drawer_held && o.in_drawer);
+        if !moves {
+            out.push(&o.solid);
+        }
+    }
+    out
 }
 
 /// What moves with the hand.

@@ -3,7 +3,7 @@
 //! intersection test, then its contact query for the depth). Nothing here is shared with the
 //! planner's collision model.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Point3};
 use parry3d_f64::bounding_volume::Aabb;
 use parry3d_f64::math::Pose;
 use parry3d_f64::query;
@@ -96,6 +96,33 @@ fn boxes_overlap(a: &Aabb, b: &Aabb) -> bool {
         && b.mins.z <= a.maxs.z
 }
 
+/// The way a point takes between two checked states against its chord: at most this much
+/// longer (consecutive states differ by a few millimetres and a fraction of a degree, where
+/// the excess is of the order of the square of the angle).
+const ARC: f64 = 1.05;
+
+/// [`RobotSolids::may_pass_into`] answers no once nothing could be deeper than this in
+/// between, metres: a link that runs a few tenths of a millimetre beside a table would
+/// otherwise have every interval halved to the last level.
+pub(super) const CERTIFY_DEPTH: f64 = 1e-4;
+
+/// Where the robot's geometries are at one state ([`RobotSolids::placement`]).
+#[derive(Debug, Clone)]
+pub(super) struct Placement {
+    isos: Vec<Isometry3<f64>>,
+    placed: Vec<Pose>,
+    aabbs: Vec<Aabb>,
+}
+
+/// The distance between two boxes (0 when they overlap): at most that of what they hold.
+fn box_gap(a: &Aabb, b: &Aabb) -> f64 {
+    let axis = |lo_a: f64, hi_a: f64, lo_b: f64, hi_b: f64| (lo_a - hi_b).max(lo_b - hi_a).max(0.0);
+    let x = axis(a.mins.x, a.maxs.x, b.mins.x, b.maxs.x);
+    let y = axis(a.mins.y, a.maxs.y, b.mins.y, b.maxs.y);
+    let z = axis(a.mins.z, a.maxs.z, b.mins.z, b.maxs.z);
+    (x * x + y * y + z * z).sqrt()
+}
+
 /// How deep two shapes interpenetrate (metres, `>= 0`) when they intersect, `None` when they do
 /// not. A query parry cannot answer counts as intersecting at depth 0, never as free.
 fn depth(pa: &Pose, ga: &SharedShape, pb: &Pose, gb: &SharedShape) -> Option<f64> {
@@ -120,6 +147,10 @@ pub(super) fn penetration(a: &Solid, b: &Solid) -> Option<f64> {
 pub(super) struct RobotSolids {
     /// Per geometry: its link, frame, pose in the frame (parry shape's), parry shape.
     geoms: Vec<(usize, usize, Isometry3<f64>, SharedShape)>,
+    /// Per geometry: the corners of its bounding box in its own frame.
+    corners: Vec<[Point3<f64>; 8]>,
+    /// Per geometry: its world pose.
+    isos: Vec<Isometry3<f64>>,
     placed: Vec<Pose>,
     aabbs: Vec<Aabb>,
     /// Geometry pairs checked for self-collision.
@@ -153,8 +184,26 @@ impl RobotSolids {
             .filter_map(|&(a, b)| Some((index.get(a).copied()??, index.get(b).copied()??)))
             .collect();
         let n = geoms.len();
+        let corners = geoms
+            .iter()
+            .map(|(.., parry)| {
+                let b = parry.compute_local_aabb();
+                let (lo, hi) = (b.mins, b.maxs);
+                let mut c = [Point3::origin(); 8];
+                for (i, p) in c.iter_mut().enumerate() {
+                    *p = Point3::new(
+                        if i & 1 == 0 { lo.x } else { hi.x },
+                        if i & 2 == 0 { lo.y } else { hi.y },
+                        if i & 4 == 0 { lo.z } else { hi.z },
+                    );
+                }
+                c
+            })
+            .collect();
         RobotSolids {
             geoms,
+            corners,
+            isos: vec![Isometry3::identity(); n],
             placed: vec![Pose::IDENTITY; n],
             aabbs: vec![Aabb::new_invalid(); n],
             self_pairs,
@@ -164,10 +213,63 @@ impl RobotSolids {
     /// Places every geometry for the configuration `state` holds.
     pub(super) fn update(&mut self, state: &FkState) {
         for (i, (_, frame, frame_from_shape, parry)) in self.geoms.iter().enumerate() {
-            let pose = to_pose(&(state.frame(*frame) * frame_from_shape));
+            let iso = state.frame(*frame) * frame_from_shape;
+            let pose = to_pose(&iso);
             self.aabbs[i] = parry.compute_aabb(&pose);
             self.placed[i] = pose;
+            self.isos[i] = iso;
         }
+    }
+
+    /// Where every geometry is now ([`RobotSolids::may_pass_into`] compares two of these).
+    pub(super) fn placement(&self) -> Placement {
+        Placement {
+            isos: self.isos.clone(),
+            placed: self.placed.clone(),
+            aabbs: self.aabbs.clone(),
+        }
+    }
+
+    /// Whether a geometry of a link not in `skip` could pass more than [`CERTIFY_DEPTH`] into
+    /// one of `still` on the way from placement `a` to placement `b` unseen by both: for each geometry, `moved` bounds how
+    /// far any of its points travels (the largest corner displacement of its bounding box, which
+    /// bounds every point's, since the displacement's norm is convex in the point; times
+    /// [`ARC`] for the curve of the way against its chord), and a geometry `d_a` from a body at
+    /// `a` and `d_b` at `b` can be at most `(moved - d_a - d_b) / 2` into it in between.
+    pub(super) fn may_pass_into(
+        &self,
+        (a, b): (&Placement, &Placement),
+        still: &[&Solid],
+        skip: &[bool],
+    ) -> bool {
+        for (i, (link, _, _, parry)) in self.geoms.iter().enumerate() {
+            if skip.get(*link).copied().unwrap_or(false) {
+                continue;
+            }
+            let moved = ARC
+                * self.corners[i]
+                    .iter()
+                    .map(|c| (a.isos[i] * c - b.isos[i] * c).norm())
+                    .fold(0.0, f64::max)
+                + 1e-9;
+            for solid in still {
+                // The boxes' gaps bound the distances from below: most pairs end here.
+                let gap = |p: &Placement| box_gap(&p.aabbs[i], &solid.aabb);
+                if gap(a) + gap(b) >= moved {
+                    continue;
+                }
+                let d = |p: &Placement| {
+                    // A pair parry cannot measure counts as touching: halved again.
+                    query::distance(&p.placed[i], &**parry, &solid.placed, &*solid.parry)
+                        .map_or(0.0, |r| r.distance)
+                };
+                // In between it can be at most (moved - d_a - d_b) / 2 deep.
+                if moved - d(a) - d(b) > 2.0 * CERTIFY_DEPTH {
+                    return true;
+                }
+            }
+        }
+        false
     }
 
     /// Every link touching `solid`, with the depth, deepest per link.
@@ -216,5 +318,63 @@ pub(super) fn fall_onto(solid: &Solid, other: &Solid, max: f64) -> Option<f64> {
     match query::cast_shapes(p1, down, &**g1, p2, zero, &**g2, options) {
         Ok(Some(hit)) => Some(hit.time_of_impact.max(0.0)),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    /// A robot that is one 10 cm box on the virtual base.
+    const CUBE: &str = r#"<robot name="cube">
+      <link name="body"><collision><geometry><box size="0.1 0.1 0.1"/></geometry></collision></link>
+      <link name="tip"/>
+      <joint name="fixed_tip" type="fixed"><parent link="body"/><child link="tip"/></joint>
+    </robot>"#;
+
+    fn at(model: &RobotModel, robot: &mut RobotSolids, x: f64) -> Placement {
+        let mut state = FkState::new(model);
+        let mut q = vec![0.0; model.dof()];
+        q[0] = x;
+        state.update(model, &q);
+        robot.update(&state);
+        robot.placement()
+    }
+
+    fn wall(y: f64) -> Solid {
+        let shape = Shape::Box {
+            half_extents: Vector3::new(0.05, 0.05, 0.05),
+        };
+        Solid::new("wall", &shape, Isometry3::translation(0.0, y, 0.0)).expect("valid")
+    }
+
+    #[test]
+    fn a_pass_between_two_clear_states_is_seen() {
+        let model = RobotModel::from_urdf_str(CUBE, "tip").expect("loads");
+        let mut robot = RobotSolids::new(&model);
+        let skip = vec![false; model.links().len()];
+        // The cube's side runs 0.5 mm into the wall while x is within 0.1 m of 0; both ends
+        // are 2 mm clear of it, so checking them alone sees nothing.
+        let grazed = wall(0.0995);
+        let (a, b) = (
+            at(&model, &mut robot, -0.102),
+            at(&model, &mut robot, 0.102),
+        );
+        let mut touching = Vec::new();
+        for p in [&a, &b] {
+            robot.placed.clone_from(&p.placed);
+            robot.aabbs.clone_from(&p.aabbs);
+            robot.touching(&grazed, &mut touching);
+            assert!(touching.is_empty());
+        }
+        assert!(robot.may_pass_into((&a, &b), &[&grazed], &skip));
+        // Links the caller leaves to the sampling (the hand) are not asked about.
+        let mut hand = skip.clone();
+        hand[0] = true;
+        assert!(!robot.may_pass_into((&a, &b), &[&grazed], &hand));
+        // A step of 1 cm, 9 cm and more from the wall at both ends, cannot reach it.
+        let (c, d) = (at(&model, &mut robot, -0.2), at(&model, &mut robot, -0.19));
+        assert!(!robot.may_pass_into((&c, &d), &[&wall(0.0)], &skip));
     }
 }
