@@ -226,11 +226,28 @@ impl Grpc {
     }
 }
 
+/// What a status from the server means to the planner: a bad question (ours to fix), no path
+/// (an answer), or a service that cannot answer now (every other code, named).
 fn status_error(s: &tonic::Status) -> OracleError {
+    use tonic::Code;
     match s.code() {
-        tonic::Code::InvalidArgument => OracleError::BadQuestion(s.message().to_string()),
-        tonic::Code::NotFound => OracleError::NoPath(s.message().to_string()),
-        _ => OracleError::Service(format!("{:?}: {}", s.code(), s.message())),
+        Code::InvalidArgument => OracleError::BadQuestion(s.message().to_string()),
+        Code::NotFound => OracleError::NoPath(s.message().to_string()),
+        Code::Ok
+        | Code::Cancelled
+        | Code::Unknown
+        | Code::DeadlineExceeded
+        | Code::AlreadyExists
+        | Code::PermissionDenied
+        | Code::ResourceExhausted
+        | Code::OutOfRange
+        | Code::FailedPrecondition
+        | Code::Aborted
+        | Code::Unimplemented
+        | Code::Internal
+        | Code::Unavailable
+        | Code::DataLoss
+        | Code::Unauthenticated => OracleError::Service(format!("{:?}: {}", s.code(), s.message())),
     }
 }
 

@@ -28,6 +28,7 @@ use tonic_health::server::{HealthReporter, HealthService};
 use crate::engine::{Engine, EngineError};
 use crate::graph::{BuildReport, GraphError, QueryError};
 use crate::proto::{self, reachability_server::Reachability};
+use crate::store::StoreError;
 
 /// Most pairs one QueryHeuristic request may carry (larger requests are INVALID_ARGUMENT).
 pub const MAX_HEURISTIC_PAIRS: usize = 100_000;
@@ -213,18 +214,19 @@ pub fn engine_status(e: &EngineError) -> Status {
             }
             QueryError::NotBuilt => not_built(),
         },
-        EngineError::Graph(g @ GraphError::TooFewNodes { .. }) => {
-            Status::failed_precondition(format!("cannot build the graph: {g}"))
-        }
-        EngineError::Graph(g) => Status::internal(g.to_string()),
-        EngineError::Store(s) => {
-            let message = s.to_string();
-            if message.contains("locked") {
-                Status::unavailable(message)
-            } else {
-                Status::internal(message)
+        EngineError::Graph(g) => match g {
+            GraphError::TooFewNodes { .. } => {
+                Status::failed_precondition(format!("cannot build the graph: {g}"))
             }
-        }
+            GraphError::Snapshot(_) => Status::internal(g.to_string()),
+        },
+        EngineError::Store(s) => match s {
+            // Another server holds the database: try again once it has stopped.
+            StoreError::Locked { .. } => Status::unavailable(s.to_string()),
+            StoreError::Backend { .. }
+            | StoreError::Corrupt { .. }
+            | StoreError::Mismatch { .. } => Status::internal(s.to_string()),
+        },
         EngineError::Deadline { .. } => Status::deadline_exceeded(e.to_string()),
     }
 }
@@ -687,7 +689,7 @@ mod tests {
             code(EngineError::Deadline { done: 1, total: 2 }),
             tonic::Code::DeadlineExceeded
         );
-        let locked = crate::store::StoreError::Backend {
+        let locked = crate::store::StoreError::Locked {
             path: "/db".into(),
             message: "the database is locked by another process".into(),
         };
@@ -697,6 +699,12 @@ mod tests {
             message: "disk full".into(),
         };
         assert_eq!(code(EngineError::Store(other)), tonic::Code::Internal);
+        // A message that mentions a lock does not make a backend failure UNAVAILABLE.
+        let worded = crate::store::StoreError::Backend {
+            path: "/db".into(),
+            message: "write failed: the file is locked read-only".into(),
+        };
+        assert_eq!(code(EngineError::Store(worded)), tonic::Code::Internal);
     }
 
     #[tokio::test]

@@ -208,6 +208,14 @@ pub enum StoreError {
         /// What went wrong and what to do about it.
         message: String,
     },
+    /// Another process (or another open store in this one) holds the database's lock.
+    #[error("solution library at {path}: {message}")]
+    Locked {
+        /// The database directory.
+        path: String,
+        /// What to do about it.
+        message: String,
+    },
     /// A stored record failed to decode or its checksum did not match (key named in hex).
     #[error(
         "corrupt {what} in the solution library: {message}; delete the record (or the database \
@@ -499,7 +507,17 @@ impl SledStore {
             .path(dir)
             .flush_every_ms(Some(SLED_FLUSH_EVERY_MS))
             .open()
-            .map_err(|e| backend(describe_open_error(&e)))?;
+            .map_err(|e| {
+                let message = describe_open_error(&e);
+                if is_lock_error(&e) {
+                    StoreError::Locked {
+                        path: dir.display().to_string(),
+                        message,
+                    }
+                } else {
+                    backend(message)
+                }
+            })?;
         let paths = db
             .open_tree(PATHS_TREE)
             .map_err(|e| backend(format!("cannot open the {PATHS_TREE:?} tree: {e}")))?;
@@ -549,11 +567,16 @@ impl SledStore {
     }
 }
 
+/// Whether sled could not take the database's lock (it says so only in its message).
+fn is_lock_error(e: &sled::Error) -> bool {
+    matches!(e, sled::Error::Io(_)) && e.to_string().contains("could not acquire lock")
+}
+
 /// Explains a sled open failure with what to do about it.
 fn describe_open_error(e: &sled::Error) -> String {
     let text = e.to_string();
     match e {
-        sled::Error::Io(_) if text.contains("could not acquire lock") => format!(
+        sled::Error::Io(_) if is_lock_error(e) => format!(
             "the database is locked by another process (or another open store in this process); \
              stop the other reach-server or pass a different database directory ({text})"
         ),
@@ -1147,16 +1170,16 @@ mod tests {
     }
 
     #[test]
-    fn sled_locked_dir_is_backend_error_naming_dir() {
+    fn sled_locked_dir_is_a_locked_error_naming_dir() {
         let (dir, store) = tmp_store();
         let db = dir.path().join("db");
         let e = SledStore::open(&db).unwrap_err();
         match &e {
-            StoreError::Backend { path, message } => {
+            StoreError::Locked { path, message } => {
                 assert_eq!(path, &db.display().to_string());
                 assert!(message.contains("locked"), "{message}");
             }
-            other => panic!("expected Backend, got {other:?}"),
+            other => panic!("expected Locked, got {other:?}"),
         }
         assert!(e.to_string().contains(&db.display().to_string()), "{e}");
         drop(store);
