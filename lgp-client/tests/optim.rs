@@ -79,46 +79,20 @@ fn collides(m: &RobotModel, w: &CollisionWorld, q: &[f64]) -> bool {
 }
 
 /// Every state on the straight lines between consecutive points, at most 1 cm of base xy or
-/// prismatic travel and 1 degree of any angle apart (endpoints included). `extra` is called on
-/// each state too (e.g. the carried object). Returns the first failing (point index, why).
+/// prismatic travel and 1 degree of any angle apart (`robots::check_path`); `extra` is called
+/// on each state too (e.g. the carried object). Returns the states checked, or the first
+/// failing (segment, why).
 fn dense_check(
     m: &RobotModel,
     w: &CollisionWorld,
     points: &[Vec<f64>],
-    mut extra: impl FnMut(&[f64]) -> Option<String>,
+    extra: impl FnMut(&[f64]) -> Option<String>,
 ) -> Result<usize, (usize, String)> {
-    let mut s = FkState::new(m);
-    let mut diff = vec![0.0; m.dof()];
-    let mut states = 0;
-    for (i, seg) in points.windows(2).enumerate() {
-        m.difference(&seg[0], &seg[1], &mut diff);
-        let mut pieces: f64 = diff[0].hypot(diff[1]) / 0.01;
-        for (d, l) in diff.iter().zip(m.limits()).skip(2) {
-            let res = if l.kind == robots::JointKind::Linear {
-                0.01
-            } else {
-                1f64.to_radians()
-            };
-            pieces = pieces.max(d.abs() / res);
-        }
-        let pieces = pieces.ceil().max(1.0) as usize;
-        for k in 0..=pieces {
-            let f = k as f64 / pieces as f64;
-            let q: Vec<f64> = seg[0].iter().zip(&diff).map(|(a, d)| a + f * d).collect();
-            s.update(m, &q);
-            states += 1;
-            if in_collision(m, &mut s, w) {
-                let pair = robots::collision::first_collision(m, &mut s, w)
-                    .map(|p| p.to_string())
-                    .unwrap_or_default();
-                return Err((i, pair));
-            }
-            if let Some(why) = extra(&q) {
-                return Err((i, why));
-            }
-        }
-    }
-    Ok(states)
+    let density = robots::PathDensity {
+        linear: 0.01,
+        angular: 1f64.to_radians(),
+    };
+    robots::check_path(m, w, points, density, extra).map_err(|f| (f.segment, f.why))
 }
 
 fn within_limits(m: &RobotModel, q: &[f64]) -> bool {

@@ -59,31 +59,16 @@ fn built(ws: &Arc<Workspace>) -> ReachGraph {
     g
 }
 
-/// Dense check of a whole path: states every 2.5 mrad / 1.25 mm (4 times finer than the edge check), each collision-free and within
-/// limits. Returns the first failure.
+/// Dense check of a whole path (`robots::check_path`): states every 2.5 mrad / 1.25 mm (4 times
+/// finer than the edge check), each collision-free and within limits.
 fn dense_check(model: &RobotModel, ws: &Workspace, path: &[Vec<f64>]) -> Result<(), String> {
-    let mut state = FkState::new(model);
-    let mut diff = vec![0.0; model.dof()];
-    for (i, w) in path.windows(2).enumerate() {
-        model.difference(&w[0], &w[1], &mut diff);
-        let base = diff[0].hypot(diff[1]);
-        let joint = diff[2..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let n = ((joint / 0.0025).ceil() as usize)
-            .max((base / 0.00125).ceil() as usize)
-            .max(1);
-        for s in 0..=n {
-            let t = s as f64 / n as f64;
-            let q: Vec<f64> = w[0].iter().zip(&diff).map(|(a, d)| a + t * d).collect();
-            if !model.limit_violations(&q).is_empty() {
-                return Err(format!("segment {i} at t = {t:.3}: outside joint limits"));
-            }
-            state.update(model, &q);
-            if in_collision(model, &mut state, ws.world()) {
-                return Err(format!("segment {i} at t = {t:.3}: in collision"));
-            }
-        }
-    }
-    Ok(())
+    let density = robots::PathDensity {
+        linear: 0.00125,
+        angular: 0.0025,
+    };
+    robots::check_path(model, ws.world(), path, density, |_| None)
+        .map(|_| ())
+        .map_err(|f| f.to_string())
 }
 
 fn ee(model: &RobotModel, q: &[f64]) -> Point3<f64> {

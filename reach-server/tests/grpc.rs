@@ -25,7 +25,6 @@ use reach_server::proto::{
 };
 use reach_server::service::{MAX_HEURISTIC_PAIRS, SERVICE_NAME};
 use reach_server::store::{SledStore, Store as _};
-use robots::collision::{first_collision, in_collision};
 use robots::{CollisionWorld, FkState, LoadOptions, RobotModel};
 use tonic::Code;
 use tonic::transport::Channel;
@@ -730,49 +729,20 @@ async fn sixteen_clients_agree() {
     .await;
 }
 
-/// Interpolates every segment of `path` densely (2.5 mrad per joint, yaw included, and
-/// 1.25 mm of base translation; yaw on the circle) and checks every state against the joint
-/// limits and for collisions. Returns the first failure.
+/// Dense check of a returned path (`robots::check_path`): 2.5 mrad per joint, yaw included, and
+/// 1.25 mm of base or prismatic travel between checked states.
 fn dense_check(
     model: &RobotModel,
     world: &CollisionWorld,
     path: &[Vec<f64>],
 ) -> Result<(), String> {
-    let mut state = FkState::new(model);
-    let mut diff = vec![0.0; model.dof()];
-    let check = |q: &[f64], state: &mut FkState, what: &str| -> Result<(), String> {
-        let v = model.limit_violations(q);
-        if !v.is_empty() {
-            return Err(format!("{what}: outside joint limits: {v:?}"));
-        }
-        state.update(model, q);
-        if in_collision(model, state, world) {
-            let c = first_collision(model, state, world).map(|c| c.to_string());
-            return Err(format!("{what}: {c:?}"));
-        }
-        Ok(())
+    let density = robots::PathDensity {
+        linear: 0.00125,
+        angular: 0.0025,
     };
-    if let Some(q) = path.first() {
-        check(q, &mut state, "configuration 0")?;
-    }
-    for (i, w) in path.windows(2).enumerate() {
-        model.difference(&w[0], &w[1], &mut diff);
-        let base = diff[0].hypot(diff[1]);
-        let joint = diff[2..].iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let n = ((joint / 0.0025).ceil() as usize)
-            .max((base / 0.00125).ceil() as usize)
-            .max(1);
-        for s in 1..=n {
-            let t = s as f64 / n as f64;
-            let q: Vec<f64> = w[0].iter().zip(&diff).map(|(a, d)| a + t * d).collect();
-            check(
-                &q,
-                &mut state,
-                &format!("segment {i} at t = {t:.4} of {n} steps"),
-            )?;
-        }
-    }
-    Ok(())
+    robots::check_path(model, world, path, density, |_| None)
+        .map(|_| ())
+        .map_err(|f| f.to_string())
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

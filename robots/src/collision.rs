@@ -403,6 +403,92 @@ pub fn in_collision(model: &RobotModel, state: &mut FkState, world: &CollisionWo
     first_collision_index(model, state, world).is_some()
 }
 
+/// The spacing of the states [`check_path`] checks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathDensity {
+    /// Largest base (xy) or prismatic-joint travel between checked states, metres.
+    pub linear: f64,
+    /// Largest change of any angle (base yaw included) between checked states, radians.
+    pub angular: f64,
+}
+
+/// The first failing state of [`check_path`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathFault {
+    /// The segment (from configuration `segment` to `segment + 1`).
+    pub segment: usize,
+    /// Fraction along it.
+    pub t: f64,
+    /// Outside which joint limits, or which pair collides, or what `extra` said.
+    pub why: String,
+}
+
+impl std::fmt::Display for PathFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "segment {} at t = {:.4}: {}",
+            self.segment, self.t, self.why
+        )
+    }
+}
+
+/// Checks every state on the straight joint-space lines between consecutive configurations of
+/// `path` (yaw on the circle), at most `density` apart, both ends included: joint limits, then
+/// collision with `world` and self-collision, then `extra` (e.g. a carried object), which
+/// says why a state fails. Returns the number of states checked. A dense reference check for
+/// tests and tools; the planner's and the verifier's own checks do more (margins, motion
+/// bounds between states).
+///
+/// # Errors
+/// The first failing state.
+pub fn check_path(
+    model: &RobotModel,
+    world: &CollisionWorld,
+    path: &[Vec<f64>],
+    density: PathDensity,
+    mut extra: impl FnMut(&[f64]) -> Option<String>,
+) -> Result<usize, PathFault> {
+    let mut state = FkState::new(model);
+    let mut diff = vec![0.0; model.dof()];
+    let mut states = 0;
+    let mut check = |q: &[f64], segment: usize, t: f64| -> Result<(), PathFault> {
+        states += 1;
+        let fault = |why: String| PathFault { segment, t, why };
+        let v = model.limit_violations(q);
+        if !v.is_empty() {
+            return Err(fault(format!("outside joint limits: {v:?}")));
+        }
+        state.update(model, q);
+        if let Some(pair) = first_collision(model, &mut state, world) {
+            return Err(fault(pair.to_string()));
+        }
+        extra(q).map_or(Ok(()), |why| Err(fault(why)))
+    };
+    if let Some(q) = path.first() {
+        check(q, 0, 0.0)?;
+    }
+    for (i, w) in path.windows(2).enumerate() {
+        model.difference(&w[0], &w[1], &mut diff);
+        let mut pieces = diff[0].hypot(diff[1]) / density.linear;
+        for (d, l) in diff.iter().zip(model.limits()).skip(2) {
+            let per = if l.kind == crate::model::JointKind::Linear {
+                density.linear
+            } else {
+                density.angular
+            };
+            pieces = pieces.max(d.abs() / per);
+        }
+        let n = (pieces.ceil() as usize).max(1);
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            let q: Vec<f64> = w[0].iter().zip(&diff).map(|(a, d)| a + t * d).collect();
+            check(&q, i, t)?;
+        }
+    }
+    Ok(states)
+}
+
 /// The first colliding pair, named (robot vs world before self-collision).
 pub fn first_collision(
     model: &RobotModel,
@@ -587,6 +673,47 @@ mod tests {
         assert!(!in_collision(&m, &mut s, &w), "moved back 1 m");
         s.update(&m, &[0.0, 0.0, std::f64::consts::PI, 0.0, 0.0]);
         assert!(!in_collision(&m, &mut s, &w), "turned away");
+    }
+
+    #[test]
+    fn a_path_is_checked_between_its_configurations() {
+        let (m, _) = setup();
+        let mut w = CollisionWorld::new();
+        w.add(
+            "wall",
+            Shape::Box {
+                half_extents: Vector3::new(0.05, 1.0, 1.0),
+            },
+            Isometry3::translation(0.5, 0.0, 1.0),
+        )
+        .expect("valid");
+        let density = PathDensity {
+            linear: 0.01,
+            angular: 1f64.to_radians(),
+        };
+        // Both ends are clear (1 m back, and turned away), the straight line between them
+        // swings the arm through the wall.
+        let back = vec![-1.0, 0.0, 0.0, 0.0, 0.0];
+        let turned = vec![-1.0, 0.0, std::f64::consts::PI, 0.0, 0.0];
+        let through = vec![back.clone(), vec![0.0, 0.0, 0.0, 0.0, 0.0]];
+        let fault = check_path(&m, &w, &through, density, |_| None).expect_err("hits the wall");
+        assert_eq!(fault.segment, 0);
+        assert!(fault.t > 0.0 && fault.t < 1.0, "{fault}");
+        assert!(fault.why.contains("wall"), "{fault}");
+        let states = check_path(&m, &w, &[back.clone(), turned], density, |_| None)
+            .expect("turning in place is clear");
+        assert!(
+            states >= 181,
+            "one state per degree of the half turn: {states}"
+        );
+        // Out of the lift's limits, and what `extra` says, fail too.
+        let high = vec![-1.0, 0.0, 0.0, 0.9, 0.0];
+        let fault =
+            check_path(&m, &w, &[back.clone(), high], density, |_| None).expect_err("limit");
+        assert!(fault.why.contains("limits"), "{fault}");
+        let fault = check_path(&m, &w, &[back], density, |_| Some("carried box".into()))
+            .expect_err("extra");
+        assert_eq!((fault.segment, fault.why.as_str()), (0, "carried box"));
     }
 
     #[test]

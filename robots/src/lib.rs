@@ -39,7 +39,10 @@ mod load;
 pub mod model;
 pub mod scene;
 
-pub use collision::{CollisionWorld, FreeShape, Proximity, ProximityOther, ShapeProximity};
+pub use collision::{
+    CollisionWorld, FreeShape, PathDensity, PathFault, Proximity, ProximityOther, ShapeProximity,
+    check_path,
+};
 pub use error::RobotError;
 pub use geometry::Shape;
 pub use ik::{IkFailure, IkOptions, IkSolution, IkSolver};
