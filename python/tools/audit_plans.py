@@ -43,7 +43,8 @@ World model, read here from the files (nothing is taken from the planner but pla
   is attached to robot.toml ``ee_link`` with the relative pose of that point; at its last
   ``release`` it rests at its ``final_objects`` pose (an object with ``in_drawer`` then rides with
   its drawer, at the final pose relative to the drawer's final pose); at an earlier release it
-  stays where it was released.
+  falls straight down, levelled at its yaw, until it touches what is under it (at most 0.3 m;
+  as released when nothing is).
 * Robot: the URDF named by robot.toml, loaded in pybullet (fixed base) for forward kinematics.
   The URDF root sits at Translation(base_x, base_y, 0) * Rz(base_yaw). Joints named in the
   trajectory come from the point, robot.toml ``[fixed]`` joints from their values, mimic joints
@@ -925,6 +926,34 @@ class Auditor:
                     groups.append((self.drawer_items[dn] + riding[dn], others, "carried"))
             return ee, groups
 
+        def settle(n: str, released: np.ndarray) -> np.ndarray:
+            """Where object n, let go of at `released` before its last release, comes to rest:
+            levelled at its yaw and lowered straight down until it touches what is under it (at
+            most 0.3 m); as released when it already touches something or nothing is below."""
+            yaw = math.atan2(released[1, 0], released[0, 0])
+            level = transform(rot_z(yaw), released[:3, 3])
+            item = objects[n]
+            others = list(self.static) + [it for its in self.drawer_items.values() for it in its]
+            others += [objects[m] for m in objects if m != n]
+
+            def clear(dz: float) -> bool:
+                pose = level.copy()
+                pose[2, 3] -= dz
+                item.place(pose)
+                return all(signed_distance(item, o) >= 0.0 for o in others)
+
+            if not clear(0.0) or clear(0.3):
+                item.place(released)
+                return released
+            lo, hi = 0.0, 0.3
+            for _ in range(24):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if clear(mid) else (lo, mid)
+            pose = level.copy()
+            pose[2, 3] -= lo
+            item.place(pose)
+            return pose
+
         def near_pairs(groups: list, lo: np.ndarray | None = None, hi: np.ndarray | None = None):
             """(a, b, check) whose bounding boxes overlap: the current ones, or the boxes given
             per item index in all_items (lo, hi) when provided."""
@@ -1071,7 +1100,7 @@ class Auditor:
                         }
                     )
                 else:
-                    obj_mode[n] = ("fixed", released)
+                    obj_mode[n] = ("fixed", settle(n, released))
             prev = (q, at, dist, snap, bool(evs))
 
         out_drawers = {}
