@@ -15,6 +15,7 @@ use crate::trajectory::Trajectory;
 use crate::verify::VerifyReport;
 
 /// What every step of realising one candidate reads.
+#[derive(Clone)]
 pub(crate) struct Ctx<'a> {
     pub(crate) task: &'a Task,
     pub(crate) candidate: &'a Candidate,
@@ -77,30 +78,16 @@ impl<'a> Ctx<'a> {
     /// The same candidate without the graph (straight lines only).
     pub(crate) fn without_graph(&self) -> Ctx<'a> {
         Ctx {
-            task: self.task,
-            candidate: self.candidate,
-            steps: self.steps.clone(),
-            q0: self.q0,
-            ee0: self.ee0,
             oracle: None,
-            options: self.options,
-            drawer: self.drawer,
-            deadline: self.deadline,
+            ..self.clone()
         }
     }
 
     /// The same candidate with `options` (for the finer-checked retry of [`candidate`]).
     fn with_options<'b>(&'b self, options: &'b PlanOptions) -> Ctx<'b> {
         Ctx {
-            task: self.task,
-            candidate: self.candidate,
-            steps: self.steps.clone(),
-            q0: self.q0,
-            ee0: self.ee0,
-            oracle: self.oracle,
             options,
-            drawer: self.drawer,
-            deadline: self.deadline,
+            ..self.clone()
         }
     }
 
