@@ -1076,7 +1076,9 @@ impl<'m> Walker<'m> {
         if start == end {
             rec.next_state();
             let a = allowed(0.0, world);
-            let causes = self.check(world, &traj.points[start], &a);
+            let q = &traj.points[start];
+            let placed = self.place(q);
+            let causes = self.check(world, q, placed, &a);
             rec.state(k, (start, 0.0), base_of(traj.points.get(start)), causes);
             return;
         }
@@ -1097,7 +1099,7 @@ impl<'m> Walker<'m> {
             };
             let last = seg + 1 == end;
             let chord = travel[seg + 1 - start] - travel[seg - start];
-            for &t in &ts {
+            for (t, placed) in ts {
                 if t >= 1.0 && !last {
                     continue;
                 }
@@ -1110,7 +1112,7 @@ impl<'m> Walker<'m> {
                 };
                 rec.next_state();
                 let al = allowed(from_start, world);
-                let causes = self.check(world, &q, &al);
+                let causes = self.check(world, &q, placed, &al);
                 rec.state(k, at, base, causes);
             }
         }
@@ -1180,29 +1182,40 @@ impl<'m> Walker<'m> {
     /// Sampling alone missed a lift link passing 1.3 mm into a drawer wall's edge between two
     /// states 5 mm apart. The hand links are left to the sampling, which bounds the hand's
     /// motion, since they may touch what they grasp.
-    fn certify(&mut self, world: &World, a: &[f64], b: &[f64], ts: &[f64]) -> Vec<f64> {
+    fn certify(
+        &mut self,
+        world: &World,
+        a: &[f64],
+        b: &[f64],
+        ts: &[f64],
+    ) -> Vec<(f64, solids::Placement)> {
         let still = stationary(world);
-        if still.is_empty() || ts.len() < 2 {
-            return ts.to_vec();
-        }
         let mut out = Vec::with_capacity(ts.len());
-        let mut prev = (ts[0], self.placement(a, b, ts[0]));
-        out.push(ts[0]);
-        for &t in &ts[1..] {
-            let next = (t, self.placement(a, b, t));
-            self.split(a, b, (&prev, &next), &still, 0, &mut out);
-            out.push(t);
-            prev = next;
+        let mut placed = ts.iter().map(|&t| (t, self.placement(a, b, t)));
+        let Some(mut prev) = placed.next() else {
+            return out;
+        };
+        for mut next in placed.collect::<Vec<_>>() {
+            if !still.is_empty() {
+                self.split(a, b, (&mut prev, &mut next), &still, 0, &mut out);
+            }
+            out.push(std::mem::replace(&mut prev, next));
         }
+        out.push(prev);
         out
     }
 
-    /// The robot's geometries at fraction `t` along `a -> b`.
+    /// Where the robot's geometries are at `q`.
+    fn place(&mut self, q: &[f64]) -> solids::Placement {
+        self.state.update(self.model, q);
+        self.robot
+            .place(&self.state, self.state.ee_pose(self.model))
+    }
+
+    /// [`Walker::place`] at fraction `t` along `a -> b`.
     fn placement(&mut self, a: &[f64], b: &[f64], t: f64) -> solids::Placement {
         let q: Vec<f64> = a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect();
-        self.state.update(self.model, &q);
-        self.robot.update(&self.state);
-        self.robot.placement()
+        self.place(&q)
     }
 
     /// [`Walker::certify`] on one interval: the states it needs strictly inside, in order.
@@ -1210,23 +1223,35 @@ impl<'m> Walker<'m> {
         &mut self,
         a: &[f64],
         b: &[f64],
-        (lo, hi): (&(f64, solids::Placement), &(f64, solids::Placement)),
+        (lo, hi): (&mut (f64, solids::Placement), &mut (f64, solids::Placement)),
         still: &[&Solid],
         level: usize,
-        out: &mut Vec<f64>,
+        out: &mut Vec<(f64, solids::Placement)>,
     ) {
-        if level >= CERTIFY_LEVELS || !self.robot.may_pass_into((&lo.1, &hi.1), still, &self.hand) {
+        if level >= CERTIFY_LEVELS
+            || !self
+                .robot
+                .may_pass_into((&mut lo.1, &mut hi.1), still, &self.hand)
+        {
             return;
         }
         let mid = 0.5 * (lo.0 + hi.0);
-        let m = (mid, self.placement(a, b, mid));
-        self.split(a, b, (lo, &m), still, level + 1, out);
-        out.push(mid);
-        self.split(a, b, (&m, hi), still, level + 1, out);
+        let mut m = (mid, self.placement(a, b, mid));
+        self.split(a, b, (lo, &mut m), still, level + 1, out);
+        let mut upper = Vec::new();
+        self.split(a, b, (&mut m, hi), still, level + 1, &mut upper);
+        out.push(m);
+        out.append(&mut upper);
     }
 
     /// Every failure at configuration `q`.
-    fn check(&mut self, world: &mut World, q: &[f64], allowed: &Allowed<'_>) -> Vec<(Cause, f64)> {
+    fn check(
+        &mut self,
+        world: &mut World,
+        q: &[f64],
+        placed: solids::Placement,
+        allowed: &Allowed<'_>,
+    ) -> Vec<(Cause, f64)> {
         let model = self.model;
         let mut causes: Vec<(Cause, f64)> = Vec::new();
         for (joint, value, limit) in model.limit_violations(q) {
@@ -1240,9 +1265,8 @@ impl<'m> Walker<'m> {
                 0.0,
             ));
         }
-        self.state.update(model, q);
-        self.robot.update(&self.state);
-        let hand = self.state.ee_pose(model);
+        let hand = placed.hand;
+        self.robot.set(placed);
         if let Err(e) = world.follow(&hand) {
             causes.push((
                 Cause::World {

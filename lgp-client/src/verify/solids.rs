@@ -106,12 +106,39 @@ const ARC: f64 = 1.05;
 /// otherwise have every interval halved to the last level.
 pub(super) const CERTIFY_DEPTH: f64 = 1e-4;
 
-/// Where the robot's geometries are at one state ([`RobotSolids::placement`]).
+/// Where the robot's geometries are at one state ([`RobotSolids::place`]), with the hand's
+/// pose and the distances [`RobotSolids::may_pass_into`] has measured from them.
 #[derive(Debug, Clone)]
 pub(super) struct Placement {
     isos: Vec<Isometry3<f64>>,
     placed: Vec<Pose>,
     aabbs: Vec<Aabb>,
+    /// The end effector's world pose.
+    pub(super) hand: Isometry3<f64>,
+    /// Distance of geometry `i` to the `j`-th stationary body at `i * bodies + j`, NaN until
+    /// measured: a state between two intervals is measured once, not once per interval.
+    distances: Vec<f64>,
+}
+
+impl Placement {
+    /// The distance of geometry `i` to `solid`, the `j`-th of `bodies` stationary ones,
+    /// measured once. A pair parry cannot measure counts as touching.
+    fn distance(
+        &mut self,
+        (i, parry): (usize, &SharedShape),
+        (j, bodies): (usize, usize),
+        solid: &Solid,
+    ) -> f64 {
+        if self.distances.len() != self.isos.len() * bodies {
+            self.distances = vec![f64::NAN; self.isos.len() * bodies];
+        }
+        let slot = &mut self.distances[i * bodies + j];
+        if slot.is_nan() {
+            *slot = query::distance(&self.placed[i], &**parry, &solid.placed, &*solid.parry)
+                .map_or(0.0, |r| r.distance);
+        }
+        *slot
+    }
 }
 
 /// The distance between two boxes (0 when they overlap): at most that of what they hold.
@@ -149,10 +176,8 @@ pub(super) struct RobotSolids {
     geoms: Vec<(usize, usize, Isometry3<f64>, SharedShape)>,
     /// Per geometry: the corners of its bounding box in its own frame.
     corners: Vec<[Point3<f64>; 8]>,
-    /// Per geometry: its world pose.
-    isos: Vec<Isometry3<f64>>,
-    placed: Vec<Pose>,
-    aabbs: Vec<Aabb>,
+    /// Where the geometries are now.
+    now: Placement,
     /// Geometry pairs checked for self-collision.
     self_pairs: Vec<(usize, usize)>,
 }
@@ -203,31 +228,42 @@ impl RobotSolids {
         RobotSolids {
             geoms,
             corners,
-            isos: vec![Isometry3::identity(); n],
-            placed: vec![Pose::IDENTITY; n],
-            aabbs: vec![Aabb::new_invalid(); n],
+            now: Placement {
+                isos: vec![Isometry3::identity(); n],
+                placed: vec![Pose::IDENTITY; n],
+                aabbs: vec![Aabb::new_invalid(); n],
+                hand: Isometry3::identity(),
+                distances: Vec::new(),
+            },
             self_pairs,
         }
     }
 
-    /// Places every geometry for the configuration `state` holds.
-    pub(super) fn update(&mut self, state: &FkState) {
-        for (i, (_, frame, frame_from_shape, parry)) in self.geoms.iter().enumerate() {
+    /// Where every geometry is for the configuration `state` holds, `hand` the end
+    /// effector's pose there ([`RobotSolids::may_pass_into`] compares two of these).
+    pub(super) fn place(&self, state: &FkState, hand: Isometry3<f64>) -> Placement {
+        let n = self.geoms.len();
+        let mut p = Placement {
+            isos: Vec::with_capacity(n),
+            placed: Vec::with_capacity(n),
+            aabbs: Vec::with_capacity(n),
+            hand,
+            distances: Vec::new(),
+        };
+        for (_, frame, frame_from_shape, parry) in &self.geoms {
             let iso = state.frame(*frame) * frame_from_shape;
             let pose = to_pose(&iso);
-            self.aabbs[i] = parry.compute_aabb(&pose);
-            self.placed[i] = pose;
-            self.isos[i] = iso;
+            p.aabbs.push(parry.compute_aabb(&pose));
+            p.placed.push(pose);
+            p.isos.push(iso);
         }
+        p
     }
 
-    /// Where every geometry is now ([`RobotSolids::may_pass_into`] compares two of these).
-    pub(super) fn placement(&self) -> Placement {
-        Placement {
-            isos: self.isos.clone(),
-            placed: self.placed.clone(),
-            aabbs: self.aabbs.clone(),
-        }
+    /// Puts every geometry where `placement` says ([`RobotSolids::touching`] and
+    /// [`RobotSolids::self_contacts`] ask about this placement).
+    pub(super) fn set(&mut self, placement: Placement) {
+        self.now = placement;
     }
 
     /// Whether a geometry of a link not in `skip` could pass more than [`CERTIFY_DEPTH`] into
@@ -238,7 +274,7 @@ impl RobotSolids {
     /// `a` and `d_b` at `b` can be at most `(moved - d_a - d_b) / 2` into it in between.
     pub(super) fn may_pass_into(
         &self,
-        (a, b): (&Placement, &Placement),
+        (a, b): (&mut Placement, &mut Placement),
         still: &[&Solid],
         skip: &[bool],
     ) -> bool {
@@ -252,19 +288,16 @@ impl RobotSolids {
                     .map(|c| (a.isos[i] * c - b.isos[i] * c).norm())
                     .fold(0.0, f64::max)
                 + 1e-9;
-            for solid in still {
+            for (j, solid) in still.iter().enumerate() {
                 // The boxes' gaps bound the distances from below: most pairs end here.
                 let gap = |p: &Placement| box_gap(&p.aabbs[i], &solid.aabb);
                 if gap(a) + gap(b) >= moved {
                     continue;
                 }
-                let d = |p: &Placement| {
-                    // A pair parry cannot measure counts as touching: halved again.
-                    query::distance(&p.placed[i], &**parry, &solid.placed, &*solid.parry)
-                        .map_or(0.0, |r| r.distance)
-                };
+                let body = (j, still.len());
+                let d = a.distance((i, parry), body, solid) + b.distance((i, parry), body, solid);
                 // In between it can be at most (moved - d_a - d_b) / 2 deep.
-                if moved - d(a) - d(b) > 2.0 * CERTIFY_DEPTH {
+                if moved - d > 2.0 * CERTIFY_DEPTH {
                     return true;
                 }
             }
@@ -276,10 +309,10 @@ impl RobotSolids {
     pub(super) fn touching(&self, solid: &Solid, out: &mut Vec<(usize, f64)>) {
         out.clear();
         for (i, (link, _, _, parry)) in self.geoms.iter().enumerate() {
-            if !boxes_overlap(&self.aabbs[i], &solid.aabb) {
+            if !boxes_overlap(&self.now.aabbs[i], &solid.aabb) {
                 continue;
             }
-            if let Some(d) = depth(&self.placed[i], parry, &solid.placed, &solid.parry) {
+            if let Some(d) = depth(&self.now.placed[i], parry, &solid.placed, &solid.parry) {
                 match out.iter_mut().find(|(l, _)| l == link) {
                     Some(e) => e.1 = e.1.max(d),
                     None => out.push((*link, d)),
@@ -292,11 +325,11 @@ impl RobotSolids {
     pub(super) fn self_contacts(&self, out: &mut Vec<(usize, usize, f64)>) {
         out.clear();
         for &(a, b) in &self.self_pairs {
-            if !boxes_overlap(&self.aabbs[a], &self.aabbs[b]) {
+            if !boxes_overlap(&self.now.aabbs[a], &self.now.aabbs[b]) {
                 continue;
             }
             let (ga, gb) = (&self.geoms[a], &self.geoms[b]);
-            if let Some(d) = depth(&self.placed[a], &ga.3, &self.placed[b], &gb.3) {
+            if let Some(d) = depth(&self.now.placed[a], &ga.3, &self.now.placed[b], &gb.3) {
                 let (la, lb) = (ga.0.min(gb.0), ga.0.max(gb.0));
                 match out.iter_mut().find(|e| e.0 == la && e.1 == lb) {
                     Some(e) => e.2 = e.2.max(d),
@@ -333,13 +366,12 @@ mod tests {
       <joint name="fixed_tip" type="fixed"><parent link="body"/><child link="tip"/></joint>
     </robot>"#;
 
-    fn at(model: &RobotModel, robot: &mut RobotSolids, x: f64) -> Placement {
+    fn at(model: &RobotModel, robot: &RobotSolids, x: f64) -> Placement {
         let mut state = FkState::new(model);
         let mut q = vec![0.0; model.dof()];
         q[0] = x;
         state.update(model, &q);
-        robot.update(&state);
-        robot.placement()
+        robot.place(&state, state.ee_pose(model))
     }
 
     fn wall(y: f64) -> Solid {
@@ -357,24 +389,23 @@ mod tests {
         // The cube's side runs 0.5 mm into the wall while x is within 0.1 m of 0; both ends
         // are 2 mm clear of it, so checking them alone sees nothing.
         let grazed = wall(0.0995);
-        let (a, b) = (
-            at(&model, &mut robot, -0.102),
-            at(&model, &mut robot, 0.102),
-        );
+        let (mut a, mut b) = (at(&model, &robot, -0.102), at(&model, &robot, 0.102));
         let mut touching = Vec::new();
         for p in [&a, &b] {
-            robot.placed.clone_from(&p.placed);
-            robot.aabbs.clone_from(&p.aabbs);
+            robot.set(p.clone());
             robot.touching(&grazed, &mut touching);
             assert!(touching.is_empty());
         }
-        assert!(robot.may_pass_into((&a, &b), &[&grazed], &skip));
+        assert!(robot.may_pass_into((&mut a, &mut b), &[&grazed], &skip));
+        // Measured distances are kept, and asking again gives the same answer.
+        assert!(a.distances.iter().any(|d| !d.is_nan()));
+        assert!(robot.may_pass_into((&mut a, &mut b), &[&grazed], &skip));
         // Links the caller leaves to the sampling (the hand) are not asked about.
         let mut hand = skip.clone();
         hand[0] = true;
-        assert!(!robot.may_pass_into((&a, &b), &[&grazed], &hand));
+        assert!(!robot.may_pass_into((&mut a, &mut b), &[&grazed], &hand));
         // A step of 1 cm, 9 cm and more from the wall at both ends, cannot reach it.
-        let (c, d) = (at(&model, &mut robot, -0.2), at(&model, &mut robot, -0.19));
-        assert!(!robot.may_pass_into((&c, &d), &[&wall(0.0)], &skip));
+        let (mut c, mut d) = (at(&model, &robot, -0.2), at(&model, &robot, -0.19));
+        assert!(!robot.may_pass_into((&mut c, &mut d), &[&wall(0.0)], &skip));
     }
 }
