@@ -2,8 +2,9 @@
 //!
 //! Output is stable for scripts: `--json` prints one JSON object on stdout; human summaries go to
 //! stdout, logs and warnings to stderr. Exit codes: 0 when the command answered (an IK failure is
-//! an answer), 1 on bad input (unreadable or malformed files, unknown names, invalid numbers),
-//! 2 on a command-line usage error.
+//! an answer); 1 on bad input (unreadable or malformed files, unknown names, invalid numbers, a
+//! command-line usage error), with one `error: ...` line; 3 when `lgp plan` found no verified
+//! plan (plan.json says why) or `lgp verify` found the plan not verified.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -35,6 +36,9 @@ enum Command {
     Robot(RobotCommand),
     /// Plan a scenario end to end and write plan.json and plan.svg.
     Plan(PlanArgs),
+    /// Check a plan.json again with the independent verifier (the scenario rebuilt for the
+    /// plan's seed): exit 0 when it is verified and reaches the goal, 1 when not.
+    Verify(VerifyArgs),
     /// Plan a scenario for many seeds in each mode; write runs.csv, runs.json, summary.md and
     /// bench.svg.
     Bench(BenchArgs),
@@ -86,6 +90,21 @@ struct GraphArgs {
 }
 
 #[derive(Debug, Args)]
+struct VerifyArgs {
+    /// The plan to check (a plan.json written by `lgp plan`, or one of the same form).
+    plan: PathBuf,
+    /// The scenario it was planned for (plan.json names the scenario but not its file).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// The scenario's seed (default: the plan's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print the verifier's report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Args)]
 struct BenchArgs {
     /// Scenario file (as for `lgp plan`).
     #[arg(long)]
@@ -128,7 +147,7 @@ struct PlanArgs {
     #[arg(long)]
     server: Option<String>,
     /// Solution-library directory for the in-process graph (default: in memory).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "server")]
     db: Option<PathBuf>,
     /// Output folder for plan.json and plan.svg (created if missing).
     #[arg(long, default_value = "plan-out")]
@@ -405,6 +424,96 @@ fn server_connection(
     }
 }
 
+/// The parts of a plan.json the verifier reads.
+#[derive(Debug, serde::Deserialize)]
+struct PlanFile {
+    #[serde(default)]
+    seed: Option<u64>,
+    #[serde(default)]
+    scenario: Option<String>,
+    actions: Vec<lgp::actions::PlanAction>,
+    trajectory: Option<lgp::trajectory::Trajectory>,
+}
+
+fn verify_command(a: &VerifyArgs) -> anyhow::Result<()> {
+    use anyhow::Context;
+    use lgp::task::Task;
+    use lgp::verify::{VerifyOptions, verify_plan};
+
+    let text = std::fs::read_to_string(&a.plan)
+        .with_context(|| format!("cannot read {}", a.plan.display()))?;
+    let file: PlanFile = serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "{}:{}:{}: not a plan: {e}",
+            a.plan.display(),
+            e.line(),
+            e.column()
+        )
+    })?;
+    let Some(traj) = file.trajectory else {
+        anyhow::bail!(
+            "{} has no trajectory: there is nothing to verify (a plan that failed before its path level)",
+            a.plan.display()
+        );
+    };
+    let seed = match (a.seed, file.seed) {
+        (Some(s), _) | (None, Some(s)) => s,
+        (None, None) => anyhow::bail!("{} gives no seed: pass --seed", a.plan.display()),
+    };
+    let task = Task::load(&a.scenario, seed)?;
+    if let Some(name) = &file.scenario
+        && *name != task.name
+    {
+        anyhow::bail!(
+            "{} was planned for scenario '{}', but {} is '{}'",
+            a.plan.display(),
+            short(name),
+            a.scenario.display(),
+            task.name
+        );
+    }
+    let report = verify_plan(&task, &file.actions, &traj, &VerifyOptions::default());
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        for issue in &report.issues {
+            println!("{issue}");
+        }
+        if let Some(reason) = report.goal_reason.as_deref().filter(|_| !report.goal_holds) {
+            println!("goal: {reason}");
+        }
+    }
+    let verdict = format!(
+        "{}: {} actions, {} points, {} states checked, {} issues, goal {}",
+        a.plan.display(),
+        file.actions.len(),
+        traj.points.len(),
+        report.checked_states,
+        report.issues.len(),
+        if report.goal_holds {
+            "holds"
+        } else {
+            "does not hold"
+        }
+    );
+    if report.verified() {
+        eprintln!("verified: {verdict}");
+        Ok(())
+    } else {
+        Err(Negative(format!("not verified: {verdict}")).into())
+    }
+}
+
+/// At most 64 characters of `s` (input echoed in a message).
+fn short(s: &str) -> String {
+    if s.chars().count() <= 64 {
+        s.to_string()
+    } else {
+        let head: String = s.chars().take(61).collect();
+        format!("{head}... ({} characters)", s.chars().count())
+    }
+}
+
 fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     use anyhow::Context;
     use lgp::plan::{PlanOptions, plan};
@@ -491,6 +600,22 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
             actions.len(),
             actions.join(", ")
         );
+        if a.anytime.is_some() {
+            let m = &result.metrics;
+            println!(
+                "anytime: the cheapest of {} verified of {} candidates realised; stopped: {}",
+                m.verified_candidates,
+                m.candidates_tried,
+                match m.stopped {
+                    lgp::plan::Stopped::AnytimeBudget => "the time budget was spent".to_string(),
+                    lgp::plan::Stopped::MaxCandidates =>
+                        format!("all {} candidates allowed were tried", m.candidates_tried),
+                    lgp::plan::Stopped::NoMoreSequences =>
+                        "the search has no further action sequence".to_string(),
+                    other => other.as_str().replace('_', " "),
+                }
+            );
+        }
     } else if let Some(f) = &result.failure {
         println!(
             "no verified plan ({}): {} level{}: {}",
@@ -501,8 +626,14 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
             f.reason
         );
     }
+    // An in-memory library starts empty: its hits are this run's own questions asked again.
+    let library = if a.server.is_some() || a.db.is_some() {
+        "from the solution library"
+    } else {
+        "asked before in this run"
+    };
     println!(
-        "planning time {:.3} s (total {:.3} s), base path {:.2} m, {} steps, {} heuristic queries ({} from the library)",
+        "planning time {:.3} s (total {:.3} s), base path {:.2} m, {} steps, {} heuristic queries ({} {library})",
         result.metrics.planning_time_s,
         t0.elapsed().as_secs_f64(),
         result.metrics.path_length_m,
@@ -537,7 +668,16 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     } else {
         println!("wrote {} and {}", json_path.display(), svg_path.display());
     }
-    Ok(())
+    if result.success {
+        Ok(())
+    } else {
+        Err(Negative(format!(
+            "no verified plan ({}): {} says why",
+            result.status.as_str(),
+            json_path.display()
+        ))
+        .into())
+    }
 }
 
 /// plan.json for a request that could not be planned as given (`"status": "invalid_input"`),
@@ -866,7 +1006,10 @@ fn cpu_model() -> Option<String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(&e),
+    };
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -878,14 +1021,58 @@ fn main() -> ExitCode {
         Command::Robot(RobotCommand::Inspect(a)) => inspect(a),
         Command::Robot(RobotCommand::Ik(a)) => ik(a),
         Command::Plan(a) => plan_command(a),
+        Command::Verify(a) => verify_command(a),
         Command::Bench(a) => bench_command(a),
         Command::Graph(a) => graph_command(a),
         Command::ImportRai(a) => import_rai_command(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
+        Err(e) => match e.downcast_ref::<Negative>() {
+            Some(n) => {
+                eprintln!("{n}");
+                ExitCode::from(NEGATIVE)
+            }
+            None => {
+                eprintln!("error: {e:#}");
+                ExitCode::from(1)
+            }
+        },
+    }
+}
+
+/// Exit code of an answer that is no: no verified plan, a plan not verified.
+const NEGATIVE: u8 = 3;
+
+/// A command that ran as asked and whose answer is no (exit code [`NEGATIVE`]): the message is
+/// its one line on stderr.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct Negative(String);
+
+/// Help and the version on stdout with exit 0; any other command-line error as one
+/// `error: ...` line with exit 1, like every other bad input.
+fn usage_error(e: &clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            // Nothing useful is left to do when stdout is gone.
+            let _ = e.print();
+            ExitCode::SUCCESS
+        }
+        _ => {
+            // The message is the first paragraph (a list of missing arguments continues it on
+            // the next lines); the usage and the tip after it are what --help prints.
+            let text = e.render().to_string();
+            let first: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .skip_while(|l| l.is_empty())
+                .take_while(|l| !l.is_empty())
+                .collect();
+            let first = first.join(" ");
+            let first = first.strip_prefix("error: ").unwrap_or(&first);
+            eprintln!("error: {first} (lgp --help for usage)");
             ExitCode::from(1)
         }
     }

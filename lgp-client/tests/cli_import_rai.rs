@@ -143,7 +143,9 @@ fn domain_without_goal_is_a_usage_error() {
         "--domain",
         "domains/pick_place.pddl",
     ]);
-    assert_eq!(out.status.code(), Some(2), "stderr: {}", stderr(&out));
+    assert_eq!(out.status.code(), Some(1), "stderr: {}", stderr(&out));
+    assert_eq!(stderr(&out).trim().lines().count(), 1, "{}", stderr(&out));
     let out = lgp(&["import-rai", "x.g"]);
-    assert_eq!(out.status.code(), Some(2), "--out is required");
+    assert_eq!(out.status.code(), Some(1), "--out is required");
+    assert!(stderr(&out).contains("--out"), "{}", stderr(&out));
 }

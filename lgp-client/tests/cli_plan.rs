@@ -78,8 +78,28 @@ fn bad_scenarios_are_one_readable_line() {
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("error:"), "{err}");
+    // A usage error is bad input too: exit 1, one line that names the value.
     let o = lgp(&["plan", "scenarios/pick_place.toml", "--mode", "fast"]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.starts_with("error: ") && err.contains("fast"), "{err}");
+    // Two sources of the graph at once are refused, not one silently ignored.
+    let o = lgp(&[
+        "plan",
+        "scenarios/pick_place.toml",
+        "--db",
+        "x",
+        "--server",
+        "http://127.0.0.1:1",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--db") && err.contains("--server"), "{err}");
+    // Help is not an error.
+    let o = lgp(&["plan", "--help"]);
+    assert_eq!(o.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Usage"));
 }
 
 #[test]
@@ -106,7 +126,25 @@ fn anytime_keeps_the_cheapest_verified_plan_and_checks_its_budget() {
     // It went on past the first verified candidate, and kept one no dearer than the first.
     assert!(m["candidates_tried"].as_u64().unwrap() >= 2, "{m}");
     assert!(m["cost"].as_f64().unwrap() > 0.0, "{m}");
+    // It says why it stopped and how many candidates it realised.
+    let verified = m["verified_candidates"].as_u64().unwrap();
+    assert!(
+        (1..=m["candidates_tried"].as_u64().unwrap()).contains(&verified),
+        "{m}"
+    );
+    let stopped = m["stopped"].as_str().unwrap();
+    assert!(
+        ["anytime_budget", "max_candidates", "no_more_sequences"].contains(&stopped),
+        "{m}"
+    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains(&format!("the cheapest of {verified} verified of ")),
+        "{stdout}"
+    );
     let first = plan("baseline", "2", &dir.path().join("first"));
+    assert_eq!(first["metrics"]["stopped"], "first_verified");
+    assert_eq!(first["metrics"]["verified_candidates"], 1);
     assert!(
         m["cost"].as_f64().unwrap() <= first["metrics"]["cost"].as_f64().unwrap() + 1e-9,
         "anytime {m} vs first {}",
@@ -200,7 +238,16 @@ fn a_timeout_or_a_bad_scenario_says_so_in_plan_json() {
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // No plan is an answer, told apart from a plan (0) and from bad input (1).
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    let last = err.trim().lines().last().unwrap_or_default();
+    assert!(last.starts_with("no verified plan (timeout)"), "{err}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("plan.json")).unwrap()).unwrap();
     assert_eq!(v["status"], "timeout", "{v}");

@@ -127,6 +127,47 @@ pub struct Metrics {
     pub verify_s: f64,
     /// How long the returned trajectory takes to execute, seconds (0 without one).
     pub duration_s: f64,
+    /// Candidates that verified (more than one only with `--anytime` or after a detour).
+    pub verified_candidates: usize,
+    /// Why the planner stopped trying candidates.
+    pub stopped: Stopped,
+}
+
+/// Why the planner stopped trying candidates (plan.json `metrics.stopped`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stopped {
+    /// The first verified plan is returned (without `--anytime`).
+    #[default]
+    FirstVerified,
+    /// The first verified plan drove a graph detour, and the next action order was tried from
+    /// straight lines.
+    AfterDetour,
+    /// The `--anytime` budget was spent.
+    AnytimeBudget,
+    /// `max_candidates` candidates were tried.
+    MaxCandidates,
+    /// The search had no further action sequence.
+    NoMoreSequences,
+    /// The `--timeout` bound ran out.
+    Timeout,
+    /// The request could not be planned as given.
+    InvalidInput,
+}
+
+impl Stopped {
+    /// As plan.json spells it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Stopped::FirstVerified => "first_verified",
+            Stopped::AfterDetour => "after_detour",
+            Stopped::AnytimeBudget => "anytime_budget",
+            Stopped::MaxCandidates => "max_candidates",
+            Stopped::NoMoreSequences => "no_more_sequences",
+            Stopped::Timeout => "timeout",
+            Stopped::InvalidInput => "invalid_input",
+        }
+    }
 }
 
 /// The level at which a candidate, or the whole plan, failed.
@@ -341,6 +382,9 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     };
     search.set_deadline(deadline);
     let mut tried = 0;
+    let mut verified = 0;
+    // What ends the loop when nothing else does.
+    let mut stopped = Stopped::MaxCandidates;
     let mut best: Option<Verified> = None;
     let mut geo = realise::GeometricStats::default();
     let mut search_s = 0.0;
@@ -359,6 +403,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                 out.status = PlanStatus::Timeout;
                 out.failure = Some(timed_out(options, tried));
             }
+            stopped = Stopped::Timeout;
             break;
         }
         let t_search = Instant::now();
@@ -381,6 +426,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     };
                     out.failure = Some(no_sequence(&search, options));
                 }
+                stopped = Stopped::NoMoreSequences;
                 break;
             }
             Err(SearchError::Deadline) => {
@@ -388,6 +434,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     out.status = PlanStatus::Timeout;
                     out.failure = Some(timed_out(options, tried));
                 }
+                stopped = Stopped::Timeout;
                 break;
             }
             Err(e) => {
@@ -395,6 +442,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     out.status = PlanStatus::InvalidInput;
                     out.failure = Some(Failure::new(FailureLevel::Input, None, e.to_string()));
                 }
+                stopped = Stopped::InvalidInput;
                 break;
             }
         };
@@ -414,6 +462,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         let ctx = realise::Ctx::new(task, &candidate, &q0, realise_with, options, deadline);
         match ctx.and_then(|ctx| realise::candidate(&ctx, &mut geo)) {
             Ok(done) => {
+                verified += 1;
                 let cost = done.cost;
                 let better = best.as_ref().is_none_or(|b| cost < b.cost);
                 tracing::info!(candidate = tried, cost, better, "candidate verified");
@@ -429,7 +478,11 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                 if within {
                     continue;
                 }
-                if done.detour && !after_detour && options.anytime.is_none() {
+                if options.anytime.is_some() {
+                    stopped = Stopped::AnytimeBudget;
+                    break;
+                }
+                if done.detour && !after_detour {
                     after_detour = true;
                     tracing::info!(
                         candidate = tried,
@@ -438,6 +491,11 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     );
                     continue;
                 }
+                stopped = if after_detour {
+                    Stopped::AfterDetour
+                } else {
+                    Stopped::FirstVerified
+                };
                 break;
             }
             Err(boxed) => {
@@ -460,13 +518,19 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                         PlanStatus::BudgetExhausted
                     };
                 }
-                if after_detour || timeout {
+                if timeout {
+                    stopped = Stopped::Timeout;
+                    break;
+                }
+                if after_detour {
+                    stopped = Stopped::AfterDetour;
                     break;
                 }
                 if options
                     .anytime
                     .is_some_and(|budget| best.is_some() && t0.elapsed() >= budget)
                 {
+                    stopped = Stopped::AnytimeBudget;
                     break;
                 }
             }
@@ -493,6 +557,8 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         ));
     }
     out.metrics.candidates_tried = tried;
+    out.metrics.verified_candidates = verified;
+    out.metrics.stopped = stopped;
     out.metrics.search_s = search_s;
     out.metrics.keyframes_s = geo.keyframes_s;
     out.metrics.path_s = geo.path_s;
