@@ -28,6 +28,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     tonic_prost_build::configure()
         .build_server(true)
         .build_client(true)
+        // prost's codec, except that an undecodable request is INVALID_ARGUMENT.
+        .codec_path("crate::codec::ReachCodec")
         .compile_fds(compiler.file_descriptor_set())?;
     Ok(())
 }

@@ -11,7 +11,8 @@
 //! `max(min_edge_steps + 1, ceil(max arm-joint or yaw change / max_joint_step),
 //! ceil(base translation / max_base_step))` segments; every interior state is checked against
 //! the world and for self-collision, in bisection order (midpoint first), which finds a collision
-//! after a few states.
+//! after a few states. A motion that would need more than `max_edge_states` interior states is
+//! refused as not free (it is never checked more coarsely than the steps ask).
 //!
 //! Node ids are assigned once and never reused, so an id names the same node for the lifetime of
 //! the graph (and across restarts, through snapshots).
@@ -811,9 +812,20 @@ impl ReachGraph {
         let joint = diff[BASE_DOF - 1..]
             .iter()
             .fold(0.0f64, |m, v| m.max(v.abs()));
-        let segments = ((joint / p.max_joint_step).ceil() as usize)
-            .max((base / p.max_base_step).ceil() as usize)
-            .max(p.min_edge_steps + 1);
+        // In f64 first: a motion far longer than the cap must not overflow the count.
+        let needed = (joint / p.max_joint_step)
+            .ceil()
+            .max((base / p.max_base_step).ceil())
+            .max((p.min_edge_steps + 1) as f64);
+        if needed - 1.0 > p.max_edge_states as f64 {
+            return Some(format!(
+                "the motion needs {:.0} interpolated states ({base:.3} m of base travel, \
+                 {joint:.3} rad of joint change), over graph.max_edge_states = {}",
+                needed - 1.0,
+                p.max_edge_states
+            ));
+        }
+        let segments = needed as usize;
         // Interior states in bisection order (midpoint first, then quarters ...): a colliding
         // motion is usually found after a few states instead of after half of them.
         let mut q = qa.to_vec();

@@ -9,10 +9,16 @@
 //!   planner and behind the gRPC service.
 //! - [`proto`]: the wire contract (`proto/reach/v1/reach.proto`): generated messages, server and
 //!   client, and the descriptor set for reflection.
+//! - [`codec`]: prost's gRPC codec, with undecodable requests INVALID_ARGUMENT.
+//! - [`echo`]: the bound on request text echoed into statuses and logs.
+//! - [`guard`]: the tower layer round every RPC (size limits are RESOURCE_EXHAUSTED).
 //! - [`service`]: the tonic service over an [`Engine`], with health and reflection ([`serve`]).
 
+pub mod codec;
+pub mod echo;
 pub mod engine;
 pub mod graph;
+pub mod guard;
 pub mod params;
 pub mod proto;
 pub mod service;

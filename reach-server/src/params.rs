@@ -8,6 +8,16 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Default of [`GraphParams::max_edge_states`].
+pub const DEFAULT_MAX_EDGE_STATES: usize = 20_000;
+
+/// Most samples a build may draw, `n_nodes * max_sample_factor` (each is an IK solve of about a
+/// millisecond: this bounds a build that cannot find its nodes to hours, not years).
+pub const MAX_BUILD_SAMPLES: usize = 10_000_000;
+
+/// Largest absolute coordinate of the sampling box, metres.
+pub const MAX_COORDINATE: f64 = 1000.0;
+
 /// Parameters of the reachability graph. `Default` gives the documented values; `bounds` has no
 /// useful default and is derived from the scene when a scenario leaves it out.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,6 +48,10 @@ pub struct GraphParams {
     pub max_base_step: f64,
     /// Fewest interpolated states per edge, endpoints excluded (default 4).
     pub min_edge_steps: usize,
+    /// Most interpolated states an edge check may take, endpoints excluded (default 20000:
+    /// 100 m of base travel at the default step). A motion that would need more is refused
+    /// (treated as not free) rather than checked more coarsely than the steps ask.
+    pub max_edge_states: usize,
     /// A sampled node is kept only when its IK cost is at most this (default 1.0).
     pub ik_cost_threshold: f64,
     /// Replanning rounds after removing colliding edges before a query gives up (default 100).
@@ -81,6 +95,7 @@ impl Default for GraphParams {
             max_joint_step: 0.01,
             max_base_step: 0.005,
             min_edge_steps: 4,
+            max_edge_states: DEFAULT_MAX_EDGE_STATES,
             ik_cost_threshold: 1.0,
             max_replans: 100,
             build_sigma: 0.05,
@@ -96,12 +111,24 @@ impl Default for GraphParams {
 }
 
 impl GraphParams {
-    /// Checks every value; the error names the field and says what is accepted.
+    /// Checks every value against a range that keeps every operation finite and physical;
+    /// the error names the field, its value and the accepted range. The steps have floors
+    /// (1e-4 m and 1e-4 rad: `max_base_step = 1e-300` would ask an edge check for more states
+    /// than it could ever visit), each edge check is capped by `max_edge_states`, and a build
+    /// by [`MAX_BUILD_SAMPLES`]. `seed` takes any value.
+    ///
+    /// # Errors
+    /// A message such as `graph.max_base_step = 1e-300: must lie in [0.0001, 1.0] (metres)`.
     pub fn validate(&self) -> Result<(), String> {
         for i in 0..3 {
             let (lo, hi) = (self.bounds_min[i], self.bounds_max[i]);
-            if !lo.is_finite() || !hi.is_finite() {
-                return Err(format!("graph.bounds: axis {i} is not finite ({lo}, {hi})"));
+            for (name, v) in [("bounds_min", lo), ("bounds_max", hi)] {
+                if !(v.is_finite() && v.abs() <= MAX_COORDINATE) {
+                    return Err(format!(
+                        "graph.{name}[{i}] = {v:?}: must lie in [-{MAX_COORDINATE:?}, \
+                         {MAX_COORDINATE:?}] (metres)"
+                    ));
+                }
             }
             if lo >= hi {
                 return Err(format!(
@@ -109,33 +136,40 @@ impl GraphParams {
                 ));
             }
         }
-        let positive = [
-            ("w_x", self.w_x, true),
-            ("w_q", self.w_q, true),
-            ("w_c", self.w_c, true),
-            ("max_joint_step", self.max_joint_step, false),
-            ("max_base_step", self.max_base_step, false),
-            ("ik_cost_threshold", self.ik_cost_threshold, false),
-            ("build_sigma", self.build_sigma, false),
-            ("query_sigma", self.query_sigma, false),
+        // Name, value, lowest, highest, unit; every range is closed.
+        let reals = [
+            ("w_x", self.w_x, 0.0, 1e6, "per metre"),
+            ("w_q", self.w_q, 0.0, 1e6, "per radian or metre"),
+            ("w_c", self.w_c, 0.0, 1e6, "per unit of IK cost"),
+            ("max_joint_step", self.max_joint_step, 1e-4, 1.0, "radians"),
+            ("max_base_step", self.max_base_step, 1e-4, 1.0, "metres"),
+            (
+                "ik_cost_threshold",
+                self.ik_cost_threshold,
+                1e-9,
+                1e6,
+                "IK cost",
+            ),
+            ("build_sigma", self.build_sigma, 1e-6, 10.0, "metres"),
+            ("query_sigma", self.query_sigma, 1e-6, 10.0, "metres"),
+            ("sigma_shrink", self.sigma_shrink, 1e-3, 1.0, "factor"),
         ];
-        for (name, v, zero_ok) in positive {
-            if !v.is_finite() || v < 0.0 || (!zero_ok && v == 0.0) {
-                let want = if zero_ok { ">= 0" } else { "> 0" };
-                return Err(format!("graph.{name} = {v}: must be finite and {want}"));
+        for (name, v, lo, hi, unit) in reals {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err(format!(
+                    "graph.{name} = {v:?}: must lie in [{lo:?}, {hi:?}] ({unit})"
+                ));
             }
-        }
-        if !(self.sigma_shrink > 0.0 && self.sigma_shrink <= 1.0) {
-            return Err(format!(
-                "graph.sigma_shrink = {}: must lie in (0, 1]",
-                self.sigma_shrink
-            ));
         }
         let counts = [
             ("n_nodes", self.n_nodes, 2, 1_000_000),
             ("k", self.k, 1, 1000),
             ("k_max", self.k_max, 1, 1000),
+            ("k_step", self.k_step, 1, 1000),
             ("min_edge_steps", self.min_edge_steps, 0, 100_000),
+            ("max_edge_states", self.max_edge_states, 1, 1_000_000),
+            ("max_replans", self.max_replans, 0, 10_000),
+            ("enhance_rounds", self.enhance_rounds, 0, 100),
             ("enhance_samples", self.enhance_samples, 1, 10_000),
             ("bridge_samples", self.bridge_samples, 0, 10_000),
             ("max_sample_factor", self.max_sample_factor, 1, 100_000),
@@ -149,6 +183,20 @@ impl GraphParams {
             return Err(format!(
                 "graph.k_max = {} must be at least graph.k = {}",
                 self.k_max, self.k
+            ));
+        }
+        if self.max_edge_states < self.min_edge_steps {
+            return Err(format!(
+                "graph.max_edge_states = {} must be at least graph.min_edge_steps = {}",
+                self.max_edge_states, self.min_edge_steps
+            ));
+        }
+        let samples = self.n_nodes.saturating_mul(self.max_sample_factor);
+        if samples > MAX_BUILD_SAMPLES {
+            return Err(format!(
+                "graph.n_nodes * graph.max_sample_factor = {} * {} = {samples}: must be at most \
+                 {MAX_BUILD_SAMPLES} (the build's sample budget)",
+                self.n_nodes, self.max_sample_factor
             ));
         }
         Ok(())
@@ -188,6 +236,14 @@ impl GraphParams {
             hasher.update(&v.to_le_bytes());
         }
         hasher.update(&self.seed.to_le_bytes());
+        // Parameters added after v1 are hashed only when they differ from their default, so
+        // that the signatures of existing workspaces (and their stored graphs and libraries)
+        // stay as they were. The default cap lies far beyond the edges of the project's
+        // scenarios (a few thousand states at most), so with it the graph behaves as before.
+        if self.max_edge_states != DEFAULT_MAX_EDGE_STATES {
+            hasher.update(b"max_edge_states");
+            hasher.update(&(self.max_edge_states as u64).to_le_bytes());
+        }
     }
 
     /// Whether `p` lies in the sampling box (inclusive).
@@ -230,11 +286,116 @@ mod tests {
     }
 
     #[test]
+    fn steps_that_would_hang_are_refused_with_the_range() {
+        for (field, set) in [
+            (
+                "max_base_step",
+                (|p, v| p.max_base_step = v) as fn(&mut GraphParams, f64),
+            ),
+            ("max_joint_step", |p, v| p.max_joint_step = v),
+        ] {
+            for bad in [1e-300, 0.0, -0.01, 9.9e-5, f64::NAN, f64::INFINITY, 1.5] {
+                let mut p = valid();
+                set(&mut p, bad);
+                let e = p.validate().expect_err("refused");
+                assert!(e.starts_with(&format!("graph.{field} = ")), "{e}");
+                assert!(e.contains("must lie in [0.0001, 1.0] ("), "{e}");
+            }
+            for good in [1e-4, 0.003, 1.0] {
+                let mut p = valid();
+                set(&mut p, good);
+                assert_eq!(p.validate(), Ok(()), "{field} = {good}");
+            }
+        }
+        let e = toml::from_str::<GraphParams>("max_base_step = 1e-300")
+            .map(|p| GraphParams {
+                bounds_max: [1.0; 3],
+                ..p
+            })
+            .expect("parses")
+            .validate()
+            .expect_err("refused");
+        assert!(e.contains("graph.max_base_step = 1e-300"), "{e}");
+    }
+
+    #[test]
+    fn every_number_has_a_range() {
+        type Set = fn(&mut GraphParams);
+        let bad: [(&str, Set); 27] = [
+            ("bounds_min[0]", |p| p.bounds_min[0] = -1e4),
+            ("bounds_max[1]", |p| p.bounds_max[1] = f64::INFINITY),
+            ("w_x", |p| p.w_x = -1.0),
+            ("w_q", |p| p.w_q = 1e7),
+            ("w_c", |p| p.w_c = f64::NAN),
+            ("ik_cost_threshold", |p| p.ik_cost_threshold = 0.0),
+            ("build_sigma", |p| p.build_sigma = 0.0),
+            ("query_sigma", |p| p.query_sigma = 11.0),
+            ("sigma_shrink", |p| p.sigma_shrink = 0.0),
+            ("sigma_shrink", |p| p.sigma_shrink = 1.5),
+            ("n_nodes", |p| p.n_nodes = 1),
+            ("k", |p| p.k = 0),
+            ("k_max", |p| p.k_max = 1001),
+            ("k_step", |p| p.k_step = 0),
+            ("min_edge_steps", |p| p.min_edge_steps = 100_001),
+            ("max_edge_states", |p| p.max_edge_states = 0),
+            ("max_edge_states", |p| p.max_edge_states = 1_000_001),
+            ("max_edge_states", |p| p.max_edge_states = 3),
+            ("max_replans", |p| p.max_replans = 10_001),
+            ("enhance_rounds", |p| p.enhance_rounds = usize::MAX),
+            ("enhance_samples", |p| p.enhance_samples = 0),
+            ("bridge_samples", |p| p.bridge_samples = 10_001),
+            ("max_sample_factor", |p| p.max_sample_factor = 0),
+            ("max_sample_factor", |p| p.max_sample_factor = 100_000),
+            ("k_max", |p| p.k_max = 3),
+            ("bounds", |p| p.bounds_min[2] = 2.0),
+            ("n_nodes * graph.max_sample_factor", |p| {
+                p.n_nodes = 1_000_000;
+                p.max_sample_factor = 11;
+            }),
+        ];
+        for (field, set) in bad {
+            let mut p = valid();
+            set(&mut p);
+            let e = p.validate().expect_err(field);
+            assert!(e.contains(&format!("graph.{field}")), "{field}: {e}");
+            assert!(
+                e.contains("must"),
+                "{field}: the accepted values are named: {e}"
+            );
+        }
+        // The edges of every range are accepted.
+        let mut p = valid();
+        p.w_x = 0.0;
+        p.w_q = 1e6;
+        p.k_step = 1000;
+        p.max_edge_states = p.min_edge_steps;
+        p.max_replans = 10_000;
+        p.enhance_rounds = 0;
+        p.sigma_shrink = 1.0;
+        p.bounds_min[0] = -1000.0;
+        p.n_nodes = 250_000;
+        p.max_sample_factor = 40;
+        assert_eq!(p.validate(), Ok(()));
+    }
+
+    #[test]
     fn unknown_keys_are_refused() {
         let e = toml::from_str::<GraphParams>("n_node = 3").unwrap_err();
         assert!(e.to_string().contains("n_node"), "{e}");
         let p: GraphParams = toml::from_str("n_nodes = 50\nk = 8").unwrap();
         assert_eq!((p.n_nodes, p.k, p.k_max), (50, 8, 21));
+    }
+
+    #[test]
+    fn parameters_added_later_keep_the_old_hash_at_their_default() {
+        // The hash of these parameters before `max_edge_states` existed: stored graphs and
+        // libraries of existing workspaces keep their signature.
+        let mut h = blake3::Hasher::new();
+        valid().hash_into(&mut h);
+        assert_eq!(
+            h.finalize().to_hex().as_str(),
+            "f1a1a882d43ede31472148027de903fb73176747f6d8e92bcec13d2d92483eac"
+        );
     }
 
     #[test]
@@ -250,6 +411,9 @@ mod tests {
         assert_ne!(hash(&p), base);
         let mut p = valid();
         p.w_c = 1.5;
+        assert_ne!(hash(&p), base);
+        let mut p = valid();
+        p.max_edge_states = 5000;
         assert_ne!(hash(&p), base);
         assert_eq!(hash(&valid()), base);
     }

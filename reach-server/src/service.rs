@@ -25,6 +25,7 @@ use tonic_health::ServingStatus;
 use tonic_health::pb::health_server::HealthServer;
 use tonic_health::server::{HealthReporter, HealthService};
 
+use crate::echo::echo;
 use crate::engine::{Engine, EngineError};
 use crate::graph::{BuildReport, GraphError, QueryError};
 use crate::proto::{self, reachability_server::Reachability};
@@ -165,8 +166,9 @@ impl ReachService {
             return Ok(());
         }
         Err(Status::failed_precondition(format!(
-            "workspace signature mismatch: the request is for {given}, this server serves {ours} \
-             (send an empty workspace_signature to skip the check)"
+            "workspace signature mismatch: the request is for {}, this server serves {ours} \
+             (send an empty workspace_signature to skip the check)",
+            echo(given)
         )))
     }
 
@@ -596,6 +598,7 @@ pub async fn serve_service(
 
     tracing::debug!(addr = ?local, "serving {SERVICE_NAME}, health and reflection");
     let server = tonic::transport::Server::builder()
+        .layer(crate::guard::GuardLayer)
         .add_service(service.health_server())
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)

@@ -400,3 +400,45 @@ fn anchored_ends_do_not_pile_up_in_the_graph() {
         g.node_count()
     );
 }
+
+/// An empty world (no bodies): every motion within the joint limits is free.
+fn open_world(extra: &str) -> Arc<Workspace> {
+    workspace(&format!(
+        "robot = \"pr2\"\nname = \"open\"\n[graph]\nbounds_min = [0.2, -2.0, 0.7]\n\
+         bounds_max = [2.4, 2.0, 1.1]\nn_nodes = 20\nseed = 3\n{extra}"
+    ))
+}
+
+#[test]
+fn a_motion_over_the_state_cap_is_refused_not_coarsened() {
+    let ws = open_world("");
+    let model = ws.model();
+    let mut g = ReachGraph::new(Arc::clone(&ws));
+    // 2 m of base travel: 400 segments at the default 5 mm step, far under the default cap.
+    let qa = model.rest().to_vec();
+    let mut qb = qa.clone();
+    qb[0] += 2.0;
+    assert_eq!(
+        g.check_motion(&qa, &qb),
+        None,
+        "a free motion under the cap"
+    );
+
+    // The same motion with a cap of 100 states is refused, and the reason names the cap.
+    let capped = open_world("max_edge_states = 100\n");
+    let mut g = ReachGraph::new(Arc::clone(&capped));
+    let why = g.check_motion(&qa, &qb).expect("refused");
+    assert!(
+        why.contains("399 interpolated states") && why.contains("graph.max_edge_states = 100"),
+        "{why}"
+    );
+    // A short motion still passes under that cap.
+    let mut qc = qa.clone();
+    qc[0] += 0.1;
+    assert_eq!(g.check_motion(&qa, &qc), None);
+    assert_ne!(
+        ws.signature(),
+        capped.signature(),
+        "the cap is part of the signature"
+    );
+}
