@@ -1,7 +1,9 @@
 //! `reach-server`: serves the reachability graph of one workspace over gRPC.
 //!
 //! ```text
-//! reach-server --scenario scenarios/sorting.toml [--db ./reach-db] [--listen 127.0.0.1:50051] [--no-build]
+//! reach-server --scenario scenarios/sorting.toml [--db ./reach-db] [--listen 127.0.0.1:50051]
+//!     [--no-build] [--reflection] [--max-connections 256] [--max-concurrent-streams 64]
+//!     [--keepalive-interval 60] [--keepalive-timeout 20] [--tcp-keepalive 60]
 //! ```
 //!
 //! Prints `listening on ADDR` (the bound address) on stdout as soon as it accepts connections;
@@ -20,7 +22,7 @@ use std::time::Duration;
 use anyhow::anyhow;
 use clap::Parser;
 use reach_server::engine::Engine;
-use reach_server::service::{self, ReachService};
+use reach_server::service::{self, ReachService, ServeOptions};
 use reach_server::store::{SledStore, Store};
 use reach_server::workspace::Workspace;
 use tokio::signal::unix::{SignalKind, signal};
@@ -48,6 +50,45 @@ struct Cli {
     /// Do not build the graph at start (clients call BuildGraph).
     #[arg(long)]
     no_build: bool,
+    /// Serve gRPC reflection (v1 and v1alpha), for tools such as grpcurl; off unless given.
+    #[arg(long)]
+    reflection: bool,
+    /// Most connections open at once; one beyond it is closed as soon as it is accepted, with a
+    /// WARN line naming the limit and the peer.
+    #[arg(long, value_name = "N", default_value_t = 256,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    max_connections: u32,
+    /// Most concurrent calls (HTTP/2 streams) per connection; a client queues calls beyond it.
+    #[arg(long, value_name = "N", default_value_t = 64,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    max_concurrent_streams: u32,
+    /// Seconds between HTTP/2 keepalive pings on each connection (0: no pings).
+    #[arg(long, value_name = "SECS", default_value_t = 60,
+          value_parser = clap::value_parser!(u64).range(0..=86_400))]
+    keepalive_interval: u64,
+    /// Seconds a keepalive ping may go unanswered before the connection is closed.
+    #[arg(long, value_name = "SECS", default_value_t = 20,
+          value_parser = clap::value_parser!(u64).range(1..=3_600))]
+    keepalive_timeout: u64,
+    /// Seconds a connection may be idle before TCP keepalive probes it (0: off).
+    #[arg(long, value_name = "SECS", default_value_t = 60,
+          value_parser = clap::value_parser!(u64).range(0..=86_400))]
+    tcp_keepalive: u64,
+}
+
+impl Cli {
+    /// The connection limits and reflection setting of these flags.
+    fn serve_options(&self) -> ServeOptions {
+        let secs = |s: u64| (s > 0).then(|| Duration::from_secs(s));
+        ServeOptions {
+            max_connections: self.max_connections as usize,
+            max_concurrent_streams: self.max_concurrent_streams,
+            http2_keepalive_interval: secs(self.keepalive_interval),
+            http2_keepalive_timeout: Duration::from_secs(self.keepalive_timeout),
+            tcp_keepalive: secs(self.tcp_keepalive),
+            reflection: self.reflection,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -118,9 +159,17 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             .and_then(|()| out.flush())
             .map_err(|e| anyhow!("cannot write to stdout: {e}"))?;
     }
-    tracing::info!(%addr, db = %cli.db.display(), "serving");
+    tracing::info!(
+        %addr,
+        db = %cli.db.display(),
+        max_connections = cli.max_connections,
+        max_concurrent_streams = cli.max_concurrent_streams,
+        reflection = cli.reflection,
+        "serving"
+    );
 
     let svc = ReachService::new(Arc::clone(&engine)).await;
+    let svc_for_server = svc.clone();
     let shutdown = async move {
         let name = tokio::select! {
             _ = sigterm.recv() => "SIGTERM",
@@ -128,7 +177,10 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         };
         tracing::info!("{name} received");
     };
-    let server = tokio::spawn(service::serve_service(svc.clone(), listener, shutdown));
+    let options = cli.serve_options();
+    let server = tokio::spawn(async move {
+        service::serve_with(svc_for_server, listener, &options, shutdown).await
+    });
 
     let flusher = {
         let engine = Arc::clone(&engine);

@@ -1,5 +1,6 @@
 //! The gRPC service: [`ReachService`] implements `rlgp.reach.v1.Reachability` over an
-//! [`Engine`], and [`serve`] runs it with health checking and reflection.
+//! [`Engine`], and [`serve_with`] runs it with health checking, optional reflection and the
+//! connection limits of [`ServeOptions`].
 //!
 //! Every engine call is synchronous and may be heavy (a build takes seconds, an uncached query
 //! milliseconds), so each runs on tokio's blocking pool; a panic there becomes INTERNAL and the
@@ -18,8 +19,7 @@ use std::time::{Duration, Instant};
 
 use prost::Message as _;
 use tokio::sync::{mpsc, watch};
-use tokio_stream::StreamExt as _;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 use tonic_health::ServingStatus;
 use tonic_health::pb::health_server::HealthServer;
@@ -545,47 +545,92 @@ impl Reachability for ReachService {
     }
 }
 
-/// Serves `engine` on `listener` until `shutdown` completes: the Reachability service, health
-/// (`grpc.health.v1.Health`) and reflection (v1 and v1alpha). See [`serve_service`].
+/// How [`serve_with`] treats connections, and whether it offers reflection. `Default` gives the
+/// documented defaults, which the `reach-server` flags of the same names override.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServeOptions {
+    /// Most connections open at once; one accepted beyond it is closed at once and logged at
+    /// WARN (default 256).
+    pub max_connections: usize,
+    /// Most concurrent streams (calls) per HTTP/2 connection, `SETTINGS_MAX_CONCURRENT_STREAMS`;
+    /// a client queues calls beyond it (default 64).
+    pub max_concurrent_streams: u32,
+    /// HTTP/2 keepalive: the server pings a connection this often (`None`: never; default
+    /// 60 s) ...
+    pub http2_keepalive_interval: Option<Duration>,
+    /// ... and closes it when a ping is not answered within this (default 20 s).
+    pub http2_keepalive_timeout: Duration,
+    /// TCP keepalive: idle time before the kernel probes a connection (`None`: off; default
+    /// 60 s), so that a peer that vanished without a FIN is noticed.
+    pub tcp_keepalive: Option<Duration>,
+    /// Serve gRPC reflection (v1 and v1alpha); off by default.
+    pub reflection: bool,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        ServeOptions {
+            max_connections: 256,
+            max_concurrent_streams: 64,
+            http2_keepalive_interval: Some(Duration::from_secs(60)),
+            http2_keepalive_timeout: Duration::from_secs(20),
+            tcp_keepalive: Some(Duration::from_secs(60)),
+            reflection: false,
+        }
+    }
+}
+
+/// Serves `engine` on `listener` until `shutdown` completes: the Reachability service and
+/// health (`grpc.health.v1.Health`), with the default [`ServeOptions`] (no reflection). See
+/// [`serve_with`].
 ///
 /// # Errors
-/// [`ServeError`] when reflection cannot be set up or the transport fails.
+/// [`ServeError`] when the transport fails.
 pub async fn serve(
     engine: Arc<Engine>,
     listener: tokio::net::TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     let service = ReachService::new(engine).await;
-    serve_service(service, listener, shutdown).await
+    serve_with(service, listener, &ServeOptions::default(), shutdown).await
 }
 
-/// Serves `service` on `listener` until `shutdown` completes. Then health turns NOT_SERVING,
-/// the listener closes, and in-flight requests are drained (for at most [`DRAIN_TIMEOUT`];
-/// connections still open after that are left to the runtime's shutdown).
+/// Serves `service` on `listener` with `options` until `shutdown` completes. Then health turns
+/// NOT_SERVING, the listener closes, and in-flight requests are drained (for at most
+/// [`DRAIN_TIMEOUT`]; connections still open after that are left to the runtime's shutdown).
 ///
 /// # Errors
 /// [`ServeError`] when reflection cannot be set up or the transport fails.
-pub async fn serve_service(
+pub async fn serve_with(
     service: ReachService,
     listener: tokio::net::TcpListener,
+    options: &ServeOptions,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let reflection_v1 = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
-    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1alpha()?;
+    let (reflection_v1, reflection_v1alpha) = if options.reflection {
+        (
+            Some(
+                tonic_reflection::server::Builder::configure()
+                    .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+                    .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+                    .build_v1()?,
+            ),
+            Some(
+                tonic_reflection::server::Builder::configure()
+                    .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+                    .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+                    .build_v1alpha()?,
+            ),
+        )
+    } else {
+        (None, None)
+    };
     let local = listener.local_addr().ok();
-    let incoming = TcpListenerStream::new(listener).map(|conn| {
-        conn.and_then(|stream| {
-            // Small request/response pairs: do not let Nagle hold them back.
-            stream.set_nodelay(true)?;
-            Ok(stream)
-        })
-    });
+    // Small request/response pairs: do not let Nagle hold them back.
+    let incoming = tonic::transport::server::TcpIncoming::from(listener)
+        .with_nodelay(Some(true))
+        .with_keepalive(options.tcp_keepalive);
+    let incoming = crate::connections::limit_connections(incoming, options.max_connections);
 
     let (draining_tx, mut draining_rx) = watch::channel(false);
     let health = service.clone();
@@ -596,12 +641,20 @@ pub async fn serve_service(
         let _ = draining_tx.send(true);
     };
 
-    tracing::debug!(addr = ?local, "serving {SERVICE_NAME}, health and reflection");
+    tracing::debug!(
+        addr = ?local,
+        ?options,
+        "serving {SERVICE_NAME} and health{}",
+        if options.reflection { " and reflection" } else { "" }
+    );
     let server = tonic::transport::Server::builder()
+        .max_concurrent_streams(options.max_concurrent_streams)
+        .http2_keepalive_interval(options.http2_keepalive_interval)
+        .http2_keepalive_timeout(Some(options.http2_keepalive_timeout))
         .layer(crate::guard::GuardLayer)
         .add_service(service.health_server())
-        .add_service(reflection_v1)
-        .add_service(reflection_v1alpha)
+        .add_optional_service(reflection_v1)
+        .add_optional_service(reflection_v1alpha)
         .add_service(service.into_server())
         .serve_with_incoming_shutdown(incoming, signal);
     tokio::pin!(server);

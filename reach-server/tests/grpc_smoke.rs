@@ -1,7 +1,7 @@
 //! End-to-end smoke test of the `reach-server` binary over gRPC: start it on 127.0.0.1:0, read
 //! the `listening on` line, and call every RPC with the generated client, plus health and
-//! reflection. Then SIGTERM (exit 0) and a restart on the same database (graph and library
-//! restored). Every step is bounded in time; the child is killed even when a step fails.
+//! reflection (`--reflection`). Then SIGTERM (exit 0) and a restart on the same database (graph
+//! and library restored; without the flag, no reflection). Every step is bounded in time; the child is killed even when a step fails.
 
 mod common;
 
@@ -46,7 +46,7 @@ async fn smoke() {
     let scenario = scenario(dir.path());
     let db = dir.path().join("db");
 
-    let mut server = Server::start(&scenario, &db, &["--no-build"]);
+    let mut server = Server::start(&scenario, &db, &["--no-build", "--reflection"]);
     let channel = server.channel().await;
     let mut client = ReachabilityClient::new(channel.clone());
 
@@ -322,6 +322,32 @@ async fn smoke() {
         .into_inner();
     assert!(again.from_library);
     assert_eq!(again.cost, first.cost);
+    reflection_is_off(&channel).await;
+}
+
+/// Without `--reflection` the reflection service is not there: UNIMPLEMENTED.
+async fn reflection_is_off(channel: &Channel) {
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
+    use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
+    use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
+
+    let mut r = ServerReflectionClient::new(channel.clone());
+    let request = ServerReflectionRequest {
+        host: String::new(),
+        message_request: Some(MessageRequest::ListServices(String::new())),
+    };
+    let refused = match r
+        .server_reflection_info(tokio_stream::iter([request]))
+        .await
+    {
+        Err(status) => status,
+        Ok(stream) => stream
+            .into_inner()
+            .message()
+            .await
+            .expect_err("no reflection without --reflection"),
+    };
+    assert_eq!(refused.code(), tonic::Code::Unimplemented, "{refused:?}");
 }
 
 async fn reflection_lists_the_services(channel: &Channel) {

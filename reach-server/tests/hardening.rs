@@ -1,6 +1,7 @@
 //! The server under hostile or careless clients, over real TCP on 127.0.0.1 (the binary,
 //! started on port 0): echoed input is bounded, oversized requests are RESOURCE_EXHAUSTED and
-//! undecodable ones INVALID_ARGUMENT. Every test is bounded in time and its child is killed
+//! undecodable ones INVALID_ARGUMENT; connections over the cap are refused and logged, calls
+//! over a connection's stream limit wait, the limit flags are checked. Every test is bounded in time and its child is killed
 //! even when an assertion fails.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
@@ -227,4 +228,160 @@ async fn oversized_and_undecodable_requests_get_their_codes() {
         },
     )
     .await;
+}
+
+/// A channel to `addr` that connects now (bounded); the error when the server will not have it.
+async fn try_connect(addr: &str) -> Result<Channel, tonic::transport::Error> {
+    tonic::transport::Endpoint::from_shared(format!("http://{addr}"))
+        .unwrap()
+        .connect_timeout(Duration::from_secs(5))
+        .timeout(Duration::from_secs(30))
+        .connect()
+        .await
+}
+
+async fn stats(channel: &Channel) -> Result<reach_server::proto::Stats, tonic::Status> {
+    ReachabilityClient::new(channel.clone())
+        .get_stats(GetStatsRequest {})
+        .await
+        .map(tonic::Response::into_inner)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn connections_over_the_cap_are_refused_and_logged() {
+    bounded("connections_over_the_cap_are_refused_and_logged", async {
+        let dir = tempfile::tempdir().unwrap();
+        let log = dir.path().join("server.log");
+        let server = Server::start_log_to(
+            &scenario(dir.path(), 20),
+            &dir.path().join("db"),
+            &["--no-build", "--max-connections", "2"],
+            "info",
+            &log,
+        );
+        // Two connections fit under the cap and are served.
+        let a = try_connect(&server.addr)
+            .await
+            .expect("the first connection");
+        let b = try_connect(&server.addr)
+            .await
+            .expect("the second connection");
+        stats(&a).await.expect("served");
+        stats(&b).await.expect("served");
+        // The third is closed as soon as it is accepted.
+        match try_connect(&server.addr).await {
+            Err(_) => {}
+            Ok(c) => {
+                stats(&c)
+                    .await
+                    .expect_err("a connection over the cap is not served");
+            }
+        }
+        let text = std::fs::read_to_string(&log).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.contains("refused a connection from 127.0.0.1:"))
+            .unwrap_or_else(|| panic!("no WARN line about the refusal in:\n{text}"));
+        assert!(
+            line.contains("WARN") && line.contains("--max-connections 2"),
+            "{line}"
+        );
+        // Closing one frees its place (the server notices the close within a moment).
+        drop(a);
+        let t0 = std::time::Instant::now();
+        let c = loop {
+            if let Ok(c) = try_connect(&server.addr).await
+                && stats(&c).await.is_ok()
+            {
+                break c;
+            }
+            assert!(t0.elapsed() < Duration::from_secs(20), "no place freed");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        stats(&b)
+            .await
+            .expect("the second connection is still served");
+        drop(c);
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn calls_beyond_the_stream_limit_wait_for_a_free_stream() {
+    use tonic_health::pb::HealthCheckRequest;
+    use tonic_health::pb::health_client::HealthClient;
+    bounded(
+        "calls_beyond_the_stream_limit_wait_for_a_free_stream",
+        async {
+            let dir = tempfile::tempdir().unwrap();
+            let server = Server::start_logged(
+                &scenario(dir.path(), 20),
+                &dir.path().join("db"),
+                &["--no-build", "--max-concurrent-streams", "1"],
+                "info",
+            );
+            let one = server.channel().await;
+            // A health Watch is a stream that stays open: it holds the connection's one stream.
+            let watch = HealthClient::new(one.clone())
+                .watch(HealthCheckRequest {
+                    service: String::new(),
+                })
+                .await
+                .expect("Watch")
+                .into_inner();
+            let mut queued = tonic::Request::new(GetStatsRequest {});
+            queued.set_timeout(Duration::from_millis(500));
+            let r = ReachabilityClient::new(one.clone()).get_stats(queued).await;
+            assert!(r.is_err(), "a second stream on the connection waits: {r:?}");
+            // Another connection has its own stream.
+            let other = server.channel().await;
+            stats(&other).await.expect("another connection is served");
+            // Once the Watch ends, the first connection's calls go through again.
+            drop(watch);
+            let t0 = std::time::Instant::now();
+            while stats(&one).await.is_err() {
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "the stream was not freed"
+                );
+                tokio::time::sleep(Duration::from_millis(50)).await;
+            }
+        },
+    )
+    .await;
+}
+
+#[test]
+fn limit_flags_are_documented_and_checked() {
+    let bin = env!("CARGO_BIN_EXE_reach-server");
+    let help = std::process::Command::new(bin)
+        .arg("--help")
+        .output()
+        .unwrap();
+    assert!(help.status.success());
+    let help = String::from_utf8_lossy(&help.stdout);
+    for flag in [
+        "--reflection",
+        "--max-connections",
+        "--max-concurrent-streams",
+        "--keepalive-interval",
+        "--keepalive-timeout",
+        "--tcp-keepalive",
+    ] {
+        assert!(help.contains(flag), "{flag} is not in --help:\n{help}");
+    }
+    for (flag, bad) in [
+        ("--max-connections", "0"),
+        ("--max-concurrent-streams", "0"),
+        ("--keepalive-timeout", "0"),
+        ("--tcp-keepalive", "a-while"),
+    ] {
+        let out = std::process::Command::new(bin)
+            .args(["--scenario", "unused.toml", flag, bad])
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{flag} {bad}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(flag), "{flag} {bad}: {err}");
+    }
 }

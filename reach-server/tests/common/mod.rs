@@ -40,6 +40,28 @@ impl Server {
     /// Starts the binary with the log filter `log` (`RUST_LOG`; logs go to the test's stderr)
     /// and waits (bounded) for its `listening on 127.0.0.1:PORT` line.
     pub(crate) fn start_logged(scenario: &Path, db: &Path, extra: &[&str], log: &str) -> Server {
+        Server::start_with_stderr(scenario, db, extra, log, Stdio::inherit())
+    }
+
+    /// [`Server::start_logged`] with the child's stderr (its log) written to `log_file`.
+    pub(crate) fn start_log_to(
+        scenario: &Path,
+        db: &Path,
+        extra: &[&str],
+        log: &str,
+        log_file: &Path,
+    ) -> Server {
+        let file = std::fs::File::create(log_file).expect("create the log file");
+        Server::start_with_stderr(scenario, db, extra, log, Stdio::from(file))
+    }
+
+    fn start_with_stderr(
+        scenario: &Path,
+        db: &Path,
+        extra: &[&str],
+        log: &str,
+        stderr: Stdio,
+    ) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_reach-server"))
             .arg("--scenario")
             .arg(scenario)
@@ -50,7 +72,7 @@ impl Server {
             .env("RUST_LOG", log)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
+            .stderr(stderr)
             .spawn()
             .expect("the binary starts");
         let stdout = child.stdout.take().expect("stdout is piped");
