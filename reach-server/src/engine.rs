@@ -19,6 +19,7 @@ use crate::graph::{
     self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphSnapshot, QueryError,
     ReachGraph, Repairs,
 };
+use crate::stop::{Stop, Stopped};
 use crate::store::{PathKey, Store, StoreError, StoredPath};
 use crate::workspace::Workspace;
 
@@ -46,6 +47,24 @@ pub enum EngineError {
         /// Pairs asked.
         total: usize,
     },
+    /// The caller cancelled.
+    #[error("cancelled after {done} of {total} pairs")]
+    Cancelled {
+        /// Pairs answered.
+        done: usize,
+        /// Pairs asked.
+        total: usize,
+    },
+}
+
+impl EngineError {
+    /// The error of a heuristic request stopped by `why` after `done` of `total` pairs.
+    pub(crate) fn stopped(why: Stopped, done: usize, total: usize) -> EngineError {
+        match why {
+            Stopped::Cancelled => EngineError::Cancelled { done, total },
+            Stopped::DeadlineExceeded => EngineError::Deadline { done, total },
+        }
+    }
 }
 
 /// A path answer.
@@ -258,6 +277,21 @@ impl Engine {
         start: &Point3<f64>,
         goal: &Point3<f64>,
     ) -> Result<PathResult, EngineError> {
+        self.query_path_until(start, goal, &Stop::never())
+    }
+
+    /// [`Engine::query_path`] that stops when `stop` fires (also while it waits for the graph,
+    /// and checked again once it has the graph): [`QueryError::Stopped`], and then nothing is
+    /// stored, not even an answer the graph finished just as `stop` fired.
+    ///
+    /// # Errors
+    /// As [`Engine::query_path`], and [`EngineError::Query`] with [`QueryError::Stopped`].
+    pub fn query_path_until(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        stop: &Stop,
+    ) -> Result<PathResult, EngineError> {
         let params = self.ws.params();
         graph::check_point(params, "start", start)?;
         graph::check_point(params, "goal", goal)?;
@@ -273,10 +307,16 @@ impl Engine {
             drop(g);
             return Ok(self.library_answer(hit, reversed, t0));
         }
-        let answer = g.query(start, goal);
+        stop.check().map_err(QueryError::from)?;
+        let answer = g.query_until(start, goal, stop);
         self.refresh(&g);
         let answer = match answer {
             Ok(a) => a,
+            Err(QueryError::Stopped(why)) => {
+                // Not a failure of the question; the graph may have changed before the stop.
+                self.dirty.store(true, Ordering::Relaxed);
+                return Err(QueryError::Stopped(why).into());
+            }
             Err(e) => {
                 self.failures.fetch_add(1, Ordering::Relaxed);
                 self.dirty.store(true, Ordering::Relaxed);
@@ -284,6 +324,7 @@ impl Engine {
             }
         };
         self.dirty.store(true, Ordering::Relaxed);
+        stop.check().map_err(QueryError::from)?;
         let stored = StoredPath {
             path: answer.path.clone(),
             cost: answer.cost,
@@ -320,18 +361,37 @@ impl Engine {
         start_q: Option<&[f64]>,
         goal_q: Option<&[f64]>,
     ) -> Result<PathResult, EngineError> {
+        self.query_path_anchored_until(start, goal, start_q, goal_q, &Stop::never())
+    }
+
+    /// [`Engine::query_path_anchored`] that stops when `stop` fires (see
+    /// [`Engine::query_path_until`]).
+    ///
+    /// # Errors
+    /// As [`Engine::query_path_anchored`], and [`QueryError::Stopped`].
+    pub fn query_path_anchored_until(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+        stop: &Stop,
+    ) -> Result<PathResult, EngineError> {
         let params = self.ws.params();
         graph::check_point(params, "start", start)?;
         graph::check_point(params, "goal", goal)?;
         let t0 = Instant::now();
         self.queries.fetch_add(1, Ordering::Relaxed);
         let mut g = self.lock_graph();
-        let answer = g.query_anchored(start, goal, start_q, goal_q);
+        stop.check().map_err(QueryError::from)?;
+        let answer = g.query_anchored_until(start, goal, start_q, goal_q, stop);
         self.refresh(&g);
         drop(g);
         self.dirty.store(true, Ordering::Relaxed);
-        let answer = answer.inspect_err(|_| {
-            self.failures.fetch_add(1, Ordering::Relaxed);
+        let answer = answer.inspect_err(|e| {
+            if !matches!(e, QueryError::Stopped(_)) {
+                self.failures.fetch_add(1, Ordering::Relaxed);
+            }
         })?;
         self.record(t0, false);
         Ok(PathResult {
@@ -387,6 +447,20 @@ impl Engine {
         pairs: &[(Point3<f64>, Point3<f64>)],
         deadline: Option<Instant>,
     ) -> Result<Vec<HeuristicAnswer>, EngineError> {
+        self.heuristic_until(pairs, &Stop::at(deadline))
+    }
+
+    /// [`Engine::heuristic`] that stops when `stop` fires: checked between pairs and inside
+    /// each pair's graph query ([`Engine::query_path_until`]); the pair it stopped in is not
+    /// stored.
+    ///
+    /// # Errors
+    /// As [`Engine::heuristic`], and [`EngineError::Cancelled`] when `stop` is cancelled.
+    pub fn heuristic_until(
+        &self,
+        pairs: &[(Point3<f64>, Point3<f64>)],
+        stop: &Stop,
+    ) -> Result<Vec<HeuristicAnswer>, EngineError> {
         let params = self.ws.params();
         for (i, (s, g)) in pairs.iter().enumerate() {
             graph::check_point(params, &format!("pairs[{i}].start"), s)?;
@@ -394,19 +468,19 @@ impl Engine {
         }
         let mut out = Vec::with_capacity(pairs.len());
         for (i, (s, g)) in pairs.iter().enumerate() {
-            if deadline.is_some_and(|d| Instant::now() >= d) {
-                return Err(EngineError::Deadline {
-                    done: i,
-                    total: pairs.len(),
-                });
+            if let Err(why) = stop.check() {
+                return Err(EngineError::stopped(why, i, pairs.len()));
             }
-            match self.query_path(s, g) {
+            match self.query_path_until(s, g, stop) {
                 Ok(r) => out.push(HeuristicAnswer {
                     cost: r.cost,
                     reason: String::new(),
                     from_library: r.from_library,
                     reachable: true,
                 }),
+                Err(EngineError::Query(QueryError::Stopped(why))) => {
+                    return Err(EngineError::stopped(why, i, pairs.len()));
+                }
                 Err(EngineError::Query(e)) => out.push(HeuristicAnswer {
                     cost: f64::INFINITY,
                     reachable: !matches!(e, crate::graph::QueryError::Unreachable { .. }),

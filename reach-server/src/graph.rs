@@ -36,6 +36,7 @@ use robots::{FkState, IkOptions, IkSolver};
 use serde::{Deserialize, Serialize};
 
 use crate::params::GraphParams;
+use crate::stop::{Stop, Stopped};
 use crate::workspace::Workspace;
 
 /// States of a motion the coarse pass of a query checks (the first three bisection levels).
@@ -240,6 +241,11 @@ pub enum QueryError {
     /// The graph has not been built yet.
     #[error("the reachability graph is not built yet: call BuildGraph first")]
     NotBuilt,
+    /// The caller's [`Stop`] fired (cancelled, or its deadline passed) before the query
+    /// finished; the graph keeps what the query did before that, which is whole nodes and
+    /// edges.
+    #[error("the query stopped before it finished: {0}")]
+    Stopped(#[from] Stopped),
     /// A given end configuration cannot anchor the path.
     #[error("{field} cannot anchor the path: {reason}")]
     BadConfiguration {
@@ -563,7 +569,22 @@ impl ReachGraph {
         start: &Point3<f64>,
         goal: &Point3<f64>,
     ) -> Result<PathAnswer, QueryError> {
-        self.query_anchored(start, goal, None, None)
+        self.query_anchored_until(start, goal, None, None, &Stop::never())
+    }
+
+    /// [`Self::query`] that stops when `stop` fires: it is checked between edge checks and
+    /// between the states of each edge check, so the query ends within one state check (or one
+    /// IK solve of an endpoint) of it, with [`QueryError::Stopped`].
+    ///
+    /// # Errors
+    /// As [`Self::query`], and [`QueryError::Stopped`].
+    pub fn query_until(
+        &mut self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        stop: &Stop,
+    ) -> Result<PathAnswer, QueryError> {
+        self.query_anchored_until(start, goal, None, None, stop)
     }
 
     /// [`Self::query`] with the path's end configurations given (a planner's solved keyframes):
@@ -580,6 +601,21 @@ impl ReachGraph {
         start_q: Option<&[f64]>,
         goal_q: Option<&[f64]>,
     ) -> Result<PathAnswer, QueryError> {
+        self.query_anchored_until(start, goal, start_q, goal_q, &Stop::never())
+    }
+
+    /// [`Self::query_anchored`] that stops when `stop` fires (see [`Self::query_until`]).
+    ///
+    /// # Errors
+    /// As [`Self::query_anchored`], and [`QueryError::Stopped`].
+    pub fn query_anchored_until(
+        &mut self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+        stop: &Stop,
+    ) -> Result<PathAnswer, QueryError> {
         self.check_point("start", start)?;
         self.check_point("goal", goal)?;
         if let Some(q) = start_q {
@@ -591,11 +627,12 @@ impl ReachGraph {
         if !self.built {
             return Err(QueryError::NotBuilt);
         }
+        stop.check()?;
         self.counters.queries += 1;
         let mut rng = SmallRng::seed_from_u64(query_seed(self.ws.params().seed, start, goal));
         let mut repairs = Repairs::default();
-        let s = self.attach(start, start_q, "start", &mut rng, &mut repairs)?;
-        let g = match self.attach(goal, goal_q, "goal", &mut rng, &mut repairs) {
+        let s = self.attach(start, start_q, "start", &mut rng, &mut repairs, stop)?;
+        let g = match self.attach(goal, goal_q, "goal", &mut rng, &mut repairs, stop) {
             Ok(g) => g,
             Err(e) => {
                 if start_q.is_some() {
@@ -604,7 +641,7 @@ impl ReachGraph {
                 return Err(e);
             }
         };
-        let out = self.solve_between(s, g, &mut rng, repairs);
+        let out = self.solve_between(s, g, &mut rng, repairs, stop);
         // Anchored ends are a caller's configurations, not graph knowledge: they leave with the
         // answer (kept, identical points would pile up query after query).
         for (i, anchored) in [(g, goal_q.is_some()), (s, start_q.is_some())] {
@@ -622,14 +659,16 @@ impl ReachGraph {
         g: NodeIndex,
         rng: &mut SmallRng,
         mut repairs: Repairs,
+        stop: &Stop,
     ) -> Result<PathAnswer, QueryError> {
         let max_rounds = self.ws.params().max_replans + 1;
         for round in 0..max_rounds {
             if round > 0 {
                 repairs.replans += 1;
             }
+            stop.check()?;
             let Some((path, _)) = shortest_path(&self.graph, s, g) else {
-                if self.rejoin(s, rng, &mut repairs) {
+                if self.rejoin(s, rng, &mut repairs, stop)? {
                     continue;
                 }
                 return Err(QueryError::NoPath {
@@ -656,23 +695,23 @@ impl ReachGraph {
                 .collect();
             let mut lost: Vec<NodeIndex> = Vec::new();
             for &(a, b) in &unchecked {
-                if let Some(reason) = self.check_edge_up_to(a, b, Some(COARSE_STATES)) {
+                if let Some(reason) = self.check_edge_up_to(a, b, Some(COARSE_STATES), stop)? {
                     repairs.edges_checked += 1;
-                    self.reject_edge(a, b, reason, rng, &mut repairs);
+                    self.reject_edge(a, b, reason, rng, &mut repairs, stop)?;
                     lost.extend([a, b]);
                 }
             }
             if lost.is_empty() {
                 for &(a, b) in &unchecked {
                     repairs.edges_checked += 1;
-                    match self.check_edge_up_to(a, b, None) {
+                    match self.check_edge_up_to(a, b, None, stop)? {
                         None => {
                             if let Some(e) = self.graph.find_edge(a, b) {
                                 self.graph[e].checked = true;
                             }
                         }
                         Some(reason) => {
-                            self.reject_edge(a, b, reason, rng, &mut repairs);
+                            self.reject_edge(a, b, reason, rng, &mut repairs, stop)?;
                             lost.extend([a, b]);
                             break;
                         }
@@ -685,7 +724,7 @@ impl ReachGraph {
             for n in lost {
                 if self.graph.contains_node(n) && self.graph.neighbors(n).next().is_none() {
                     let keep = n == s || n == g;
-                    self.repair_node(n, keep, rng, &mut repairs);
+                    self.repair_node(n, keep, rng, &mut repairs, stop)?;
                     if keep && self.graph.neighbors(n).next().is_none() {
                         let which = if n == s { "start" } else { "goal" };
                         return Err(QueryError::NoPath {
@@ -793,17 +832,21 @@ impl ReachGraph {
     /// Checks the straight motion between two configurations (yaw on the circle): `None` when
     /// free, otherwise what collides and where along the motion.
     pub fn check_motion(&mut self, qa: &[f64], qb: &[f64]) -> Option<String> {
-        self.check_motion_up_to(qa, qb, None)
+        // A stop that never fires: the check always runs to its end.
+        self.check_motion_up_to(qa, qb, None, &Stop::never())
+            .unwrap_or_else(|why| Some(format!("the check {why}")))
     }
 
     /// [`Self::check_motion`] that stops after `limit` interior states (in bisection order) when
-    /// a limit is given: a coarse check that can only prove a collision, never freedom.
+    /// a limit is given: a coarse check that can only prove a collision, never freedom. `stop`
+    /// is checked before every state.
     fn check_motion_up_to(
         &mut self,
         qa: &[f64],
         qb: &[f64],
         limit: Option<usize>,
-    ) -> Option<String> {
+        stop: &Stop,
+    ) -> Result<Option<String>, Stopped> {
         let model = self.ws.model();
         let p = self.ws.params();
         let mut diff = vec![0.0; qa.len()];
@@ -818,12 +861,12 @@ impl ReachGraph {
             .max((base / p.max_base_step).ceil())
             .max((p.min_edge_steps + 1) as f64);
         if needed - 1.0 > p.max_edge_states as f64 {
-            return Some(format!(
+            return Ok(Some(format!(
                 "the motion needs {:.0} interpolated states ({base:.3} m of base travel, \
                  {joint:.3} rad of joint change), over graph.max_edge_states = {}",
                 needed - 1.0,
                 p.max_edge_states
-            ));
+            )));
         }
         let segments = needed as usize;
         // Interior states in bisection order (midpoint first, then quarters ...): a colliding
@@ -836,8 +879,9 @@ impl ReachGraph {
                 continue;
             }
             if limit.is_some_and(|l| visited >= l) {
-                return None;
+                return Ok(None);
             }
+            stop.check()?;
             visited += 1;
             let mid = (lo + hi) / 2;
             intervals.push_back((lo, mid));
@@ -851,10 +895,10 @@ impl ReachGraph {
                 let what =
                     robots::collision::first_collision(model, &mut self.state, self.ws.world())
                         .map_or_else(|| "collision".to_string(), |c| c.to_string());
-                return Some(format!("{what} at {:.0} % of the motion", 100.0 * t));
+                return Ok(Some(format!("{what} at {:.0} % of the motion", 100.0 * t)));
             }
         }
-        None
+        Ok(None)
     }
 
     // -----------------------------------------------------------------------------------------
@@ -920,8 +964,13 @@ impl ReachGraph {
         }
     }
 
-    fn check_edge(&mut self, a: NodeIndex, b: NodeIndex) -> Option<String> {
-        self.check_edge_up_to(a, b, None)
+    fn check_edge(
+        &mut self,
+        a: NodeIndex,
+        b: NodeIndex,
+        stop: &Stop,
+    ) -> Result<Option<String>, Stopped> {
+        self.check_edge_up_to(a, b, None, stop)
     }
 
     fn check_edge_up_to(
@@ -929,13 +978,14 @@ impl ReachGraph {
         a: NodeIndex,
         b: NodeIndex,
         limit: Option<usize>,
-    ) -> Option<String> {
+        stop: &Stop,
+    ) -> Result<Option<String>, Stopped> {
         let (qa, qb) = (self.graph[a].q.clone(), self.graph[b].q.clone());
-        let out = self.check_motion_up_to(&qa, &qb, limit);
+        let out = self.check_motion_up_to(&qa, &qb, limit, stop)?;
         if limit.is_none() || out.is_some() {
             self.counters.edges_checked += 1;
         }
-        out
+        Ok(out)
     }
 
     /// Removes the colliding path edge `a - b` (after trying a detour around it).
@@ -946,12 +996,14 @@ impl ReachGraph {
         reason: String,
         rng: &mut SmallRng,
         repairs: &mut Repairs,
-    ) {
+        stop: &Stop,
+    ) -> Result<(), Stopped> {
         if let Some(e) = self.graph.find_edge(a, b) {
             repairs.edges_removed += 1;
             self.remove_edge(e, reason);
-            self.bridge_edge(a, b, rng, repairs);
+            self.bridge_edge(a, b, rng, repairs, stop)?;
         }
+        Ok(())
     }
 
     /// Nearest nodes to `x` (excluding `except`), up to `n`, sorted by Eq. 3 cost from `node`.
@@ -974,7 +1026,13 @@ impl ReachGraph {
     /// from `k` by `k_step` to `k_max`, until one edge is free; that edge is added checked and the
     /// other near neighbours that were not found colliding are added unchecked (lazy). Returns
     /// whether it connected.
-    fn connect(&mut self, i: NodeIndex, except: &[NodeIndex], repairs: &mut Repairs) -> bool {
+    fn connect(
+        &mut self,
+        i: NodeIndex,
+        except: &[NodeIndex],
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<bool, Stopped> {
         let p = self.ws.params().clone();
         let node = self.graph[i].clone();
         let mut tried: HashSet<NodeIndex> = HashSet::new();
@@ -989,18 +1047,18 @@ impl ReachGraph {
                     continue;
                 }
                 repairs.edges_checked += 1;
-                if self.check_edge(i, j).is_none() {
+                if self.check_edge(i, j, stop)?.is_none() {
                     self.add_edge(i, j, true);
                     for &(m, _) in cands.iter().take(p.k) {
                         if !tried.contains(&m) && self.graph.find_edge(i, m).is_none() {
                             self.add_edge(i, m, false);
                         }
                     }
-                    return true;
+                    return Ok(true);
                 }
             }
             if k >= p.k_max || cands.len() < k {
-                return false;
+                return Ok(false);
             }
             k = (k + p.k_step.max(1)).min(p.k_max);
         }
@@ -1046,12 +1104,13 @@ impl ReachGraph {
         field: &str,
         rng: &mut SmallRng,
         repairs: &mut Repairs,
+        stop: &Stop,
     ) -> Result<NodeIndex, QueryError> {
         let nearest = self.tree.nearest_one::<SquaredEuclidean>(&[x.x, x.y, x.z]);
         let near = self.index.get(&(nearest.item as u32)).copied();
         if let Some(q) = anchor {
             let i = self.add_node(*x, q.to_vec(), 0.0, NodeOrigin::Endpoint);
-            if self.connect(i, &[], repairs) || self.enhance(i, Enhance::Bridge, rng, repairs) {
+            if self.join_endpoint(i, rng, repairs, stop)? {
                 return Ok(i);
             }
             self.remove_node(i, false);
@@ -1091,8 +1150,9 @@ impl ReachGraph {
                     reason: format!("{e}{nearest}"),
                 }
             })?;
+        stop.check()?;
         let i = self.add_node(*x, solution.q, solution.cost, NodeOrigin::Endpoint);
-        if self.connect(i, &[], repairs) || self.enhance(i, Enhance::Bridge, rng, repairs) {
+        if self.join_endpoint(i, rng, repairs, stop)? {
             return Ok(i);
         }
         self.remove_node(i, false);
@@ -1108,6 +1168,26 @@ impl ReachGraph {
         })
     }
 
+    /// Connects the new endpoint node `i`, enhancing around it when it cannot; a stop removes
+    /// it again (it was added for this query only).
+    fn join_endpoint(
+        &mut self,
+        i: NodeIndex,
+        rng: &mut SmallRng,
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<bool, Stopped> {
+        let joined = match self.connect(i, &[], repairs, stop) {
+            Ok(true) => Ok(true),
+            Ok(false) => self.enhance(i, Enhance::Bridge, rng, repairs, stop),
+            Err(e) => Err(e),
+        };
+        if joined.is_err() {
+            self.remove_node(i, false);
+        }
+        joined
+    }
+
     /// After removing the colliding edge `a - b`, looks for a detour: Gaussian samples around the
     /// midpoint of the two end-effector positions, each solved by IK seeded with the midpoint of
     /// the two configurations, kept when the motions to both `a` and `b` are free;
@@ -1119,7 +1199,8 @@ impl ReachGraph {
         b: NodeIndex,
         rng: &mut SmallRng,
         repairs: &mut Repairs,
-    ) {
+        stop: &Stop,
+    ) -> Result<(), Stopped> {
         let p = self.ws.params().clone();
         let (na, nb) = (self.graph[a].clone(), self.graph[b].clone());
         let mut diff = vec![0.0; na.q.len()];
@@ -1127,7 +1208,7 @@ impl ReachGraph {
         let mid_q: Vec<f64> = na.q.iter().zip(&diff).map(|(q, d)| q + 0.5 * d).collect();
         let centre = nalgebra::center(&na.point(), &nb.point());
         let Ok(normal) = Normal::new(0.0, p.query_sigma) else {
-            return;
+            return Ok(());
         };
         let options = IkOptions {
             seed_configuration: Some(mid_q),
@@ -1150,12 +1231,18 @@ impl ReachGraph {
             };
             repairs.edges_checked += 1;
             self.counters.edges_checked += 1;
-            if self.check_motion(&na.q, &sol.q).is_some() {
+            if self
+                .check_motion_up_to(&na.q, &sol.q, None, stop)?
+                .is_some()
+            {
                 continue;
             }
             repairs.edges_checked += 1;
             self.counters.edges_checked += 1;
-            if self.check_motion(&sol.q, &nb.q).is_some() {
+            if self
+                .check_motion_up_to(&sol.q, &nb.q, None, stop)?
+                .is_some()
+            {
                 continue;
             }
             let j = self.add_node(y, sol.q, sol.cost, NodeOrigin::Enhanced);
@@ -1163,8 +1250,9 @@ impl ReachGraph {
             self.add_edge(j, b, true);
             self.counters.nodes_enhanced += 1;
             repairs.nodes_enhanced += 1;
-            return;
+            return Ok(());
         }
+        Ok(())
     }
 
     /// Removals split the graph and `s` lies in one piece: joins that piece to the rest with a
@@ -1172,7 +1260,13 @@ impl ReachGraph {
     /// `REJOIN_PAIRS` closest), or failing that a detour around one of them. Returns whether it
     /// joined them. This keeps the paper's promise of one connected graph when removals cut a
     /// whole cluster off, not just a single node.
-    fn rejoin(&mut self, s: NodeIndex, rng: &mut SmallRng, repairs: &mut Repairs) -> bool {
+    fn rejoin(
+        &mut self,
+        s: NodeIndex,
+        rng: &mut SmallRng,
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<bool, Stopped> {
         let mut piece: HashSet<NodeIndex> = HashSet::new();
         let mut stack = vec![s];
         while let Some(n) = stack.pop() {
@@ -1182,7 +1276,7 @@ impl ReachGraph {
         }
         let rest = self.graph.node_count() - piece.len();
         if rest == 0 {
-            return false;
+            return Ok(false);
         }
         let inside_is_small = piece.len() <= rest;
         let mut pairs: Vec<(f64, NodeIndex, NodeIndex)> = Vec::new();
@@ -1202,35 +1296,66 @@ impl ReachGraph {
         pairs.truncate(REJOIN_PAIRS);
         for &(_, a, b) in &pairs {
             repairs.edges_checked += 1;
-            if self.check_edge(a, b).is_none() {
+            if self.check_edge(a, b, stop)?.is_none() {
                 self.add_edge(a, b, true);
-                return true;
+                return Ok(true);
             }
         }
         let before = self.graph.edge_count();
         for &(_, a, b) in pairs.iter().take(3) {
-            self.bridge_edge(a, b, rng, repairs);
+            self.bridge_edge(a, b, rng, repairs, stop)?;
             if self.graph.edge_count() > before {
-                return true;
+                return Ok(true);
             }
         }
-        false
+        Ok(false)
     }
 
     /// A node that lost every edge: reconnect it, else bridge to it with an enhanced sample,
     /// else (when it need not be kept) replace it by the lowest-cost sample around it that
     /// connects, else remove it. Keeps the graph one piece.
-    fn repair_node(&mut self, i: NodeIndex, keep: bool, rng: &mut SmallRng, repairs: &mut Repairs) {
-        if self.connect(i, &[], repairs) || self.enhance(i, Enhance::Bridge, rng, repairs) {
-            return;
+    fn repair_node(
+        &mut self,
+        i: NodeIndex,
+        keep: bool,
+        rng: &mut SmallRng,
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<(), Stopped> {
+        let repaired = self.try_repair_node(i, keep, rng, repairs, stop);
+        // Stopped half-way: a node that need not be kept and is still cut off goes, as it would
+        // have when no repair worked (the graph stays one piece).
+        if repaired.is_err()
+            && !keep
+            && self.graph.contains_node(i)
+            && self.graph.neighbors(i).next().is_none()
+        {
+            self.remove_node(i, true);
+        }
+        repaired
+    }
+
+    fn try_repair_node(
+        &mut self,
+        i: NodeIndex,
+        keep: bool,
+        rng: &mut SmallRng,
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<(), Stopped> {
+        if self.connect(i, &[], repairs, stop)?
+            || self.enhance(i, Enhance::Bridge, rng, repairs, stop)?
+        {
+            return Ok(());
         }
         if keep {
-            return;
+            return Ok(());
         }
-        if self.enhance(i, Enhance::Replace, rng, repairs) {
+        if self.enhance(i, Enhance::Replace, rng, repairs, stop)? {
             self.counters.nodes_replaced += 1;
         }
         self.remove_node(i, true);
+        Ok(())
     }
 
     /// Gaussian enhancement around node `i`: rounds of samples whose standard deviation shrinks
@@ -1243,7 +1368,8 @@ impl ReachGraph {
         mode: Enhance,
         rng: &mut SmallRng,
         repairs: &mut Repairs,
-    ) -> bool {
+        stop: &Stop,
+    ) -> Result<bool, Stopped> {
         let p = self.ws.params().clone();
         let node = self.graph[i].clone();
         let mut sigma = if self.built {
@@ -1257,7 +1383,7 @@ impl ReachGraph {
         };
         for _round in 0..p.enhance_rounds {
             let Ok(normal) = Normal::new(0.0, sigma) else {
-                return false;
+                return Ok(false);
             };
             let mut best: Option<(Point3<f64>, Vec<f64>, f64)> = None;
             for _ in 0..p.enhance_samples {
@@ -1280,15 +1406,18 @@ impl ReachGraph {
                     Enhance::Bridge => {
                         repairs.edges_checked += 1;
                         self.counters.edges_checked += 1;
-                        if self.check_motion(&node.q, &sol.q).is_some() {
+                        if self
+                            .check_motion_up_to(&node.q, &sol.q, None, stop)?
+                            .is_some()
+                        {
                             continue;
                         }
                         let j = self.add_node(y, sol.q, sol.cost, NodeOrigin::Enhanced);
-                        if self.connect(j, &[i], repairs) {
+                        if self.connect_trial(j, i, repairs, stop)? {
                             self.add_edge(i, j, true);
                             self.counters.nodes_enhanced += 1;
                             repairs.nodes_enhanced += 1;
-                            return true;
+                            return Ok(true);
                         }
                         self.remove_node(j, false);
                     }
@@ -1296,7 +1425,7 @@ impl ReachGraph {
                         if best.as_ref().is_none_or(|b| sol.cost < b.2) {
                             // Only keep candidates that connect; test on a temporary node.
                             let j = self.add_node(y, sol.q.clone(), sol.cost, NodeOrigin::Enhanced);
-                            let ok = self.connect(j, &[i], repairs);
+                            let ok = self.connect_trial(j, i, repairs, stop)?;
                             self.remove_node(j, false);
                             if ok {
                                 best = Some((y, sol.q, sol.cost));
@@ -1307,16 +1436,32 @@ impl ReachGraph {
             }
             if let Some((y, q, c)) = best {
                 let j = self.add_node(y, q, c, NodeOrigin::Enhanced);
-                if self.connect(j, &[i], repairs) {
+                if self.connect_trial(j, i, repairs, stop)? {
                     self.counters.nodes_enhanced += 1;
                     repairs.nodes_enhanced += 1;
-                    return true;
+                    return Ok(true);
                 }
                 self.remove_node(j, false);
             }
             sigma *= p.sigma_shrink;
         }
-        false
+        Ok(false)
+    }
+
+    /// Connects the enhancement sample `j` (excluding the node `i` it was drawn around); a
+    /// stop removes the sample before it is passed on, so no half-tried node stays.
+    fn connect_trial(
+        &mut self,
+        j: NodeIndex,
+        i: NodeIndex,
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<bool, Stopped> {
+        let joined = self.connect(j, &[i], repairs, stop);
+        if joined.is_err() {
+            self.remove_node(j, false);
+        }
+        joined
     }
 
     /// Joins separate pieces: repeatedly links the smallest piece to the closest node outside it

@@ -4,6 +4,7 @@
 //! - [`workspace`]: a robot in a static world with the graph parameters, and its signature.
 //! - [`graph`]: `constructRG` (sampling validated by IK, k-nearest-neighbour edges by Eq. 3) and
 //!   path queries with lazy repair (edge checks, removal and replanning, Gaussian enhancement).
+//! - [`stop`]: deadlines and cancellation passed into the engine and the graph.
 //! - [`store`]: the solution library and graph store behind a storage trait (sled on disk).
 //! - [`connections`]: the cap on open connections.
 //! - [`engine`]: graph + library + statistics, shared by many callers; used in-process by the
@@ -25,6 +26,7 @@ pub mod guard;
 pub mod params;
 pub mod proto;
 pub mod service;
+pub mod stop;
 pub mod store;
 pub mod workspace;
 

@@ -29,6 +29,7 @@ use crate::echo::echo;
 use crate::engine::{Engine, EngineError};
 use crate::graph::{BuildReport, GraphError, QueryError};
 use crate::proto::{self, reachability_server::Reachability};
+use crate::stop::{Stop, Stopped};
 use crate::store::StoreError;
 
 /// Most pairs one QueryHeuristic request may carry (larger requests are INVALID_ARGUMENT).
@@ -215,6 +216,10 @@ pub fn engine_status(e: &EngineError) -> Status {
                 Status::not_found(q.to_string())
             }
             QueryError::NotBuilt => not_built(),
+            QueryError::Stopped(why) => match why {
+                Stopped::Cancelled => Status::cancelled(q.to_string()),
+                Stopped::DeadlineExceeded => Status::deadline_exceeded(q.to_string()),
+            },
         },
         EngineError::Graph(g) => match g {
             GraphError::TooFewNodes { .. } => {
@@ -230,6 +235,7 @@ pub fn engine_status(e: &EngineError) -> Status {
             | StoreError::Mismatch { .. } => Status::internal(s.to_string()),
         },
         EngineError::Deadline { .. } => Status::deadline_exceeded(e.to_string()),
+        EngineError::Cancelled { .. } => Status::cancelled(e.to_string()),
     }
 }
 
@@ -257,11 +263,21 @@ async fn blocking<T: Send + 'static>(
     })
 }
 
-/// The client's deadline from the `grpc-timeout` request header, counted from `received`.
-fn request_deadline<T>(request: &Request<T>, received: Instant) -> Option<Instant> {
-    let value = request.metadata().get("grpc-timeout")?.to_str().ok()?;
-    let timeout = parse_grpc_timeout(value)?;
-    received.checked_add(timeout)
+/// The stop condition of a call: its deadline as the guard layer set it
+/// ([`crate::guard::CallDeadline`]: slightly before the client's, counted from the request's
+/// arrival), or, for a service run without the layer, from the `grpc-timeout` header counted
+/// from now.
+fn call_stop<T>(request: &Request<T>) -> Stop {
+    let deadline = request
+        .extensions()
+        .get::<crate::guard::CallDeadline>()
+        .map(|d| d.0)
+        .or_else(|| {
+            let value = request.metadata().get("grpc-timeout")?.to_str().ok()?;
+            let timeout = parse_grpc_timeout(value)?;
+            Some(crate::guard::answer_by(Instant::now(), timeout))
+        });
+    Stop::at(deadline)
 }
 
 /// Parses a `grpc-timeout` value: at most 8 ASCII digits and a unit (`H` hours, `M` minutes,
@@ -281,17 +297,6 @@ pub fn parse_grpc_timeout(value: &str) -> Option<Duration> {
         'u' => Duration::from_micros(n),
         'n' => Duration::from_nanos(n),
         _ => return None,
-    })
-}
-
-/// The deadline the engine works to: a little before the client's, so that our
-/// DEADLINE_EXCEEDED (saying how far it got) reaches the client before its own timer fires
-/// and before tonic cancels the call.
-fn engine_deadline(client: Option<Instant>, received: Instant) -> Option<Instant> {
-    client.map(|d| {
-        let budget = d.saturating_duration_since(received);
-        let margin = (budget / 20).min(Duration::from_millis(20));
-        d.checked_sub(margin).unwrap_or(d)
     })
 }
 
@@ -321,13 +326,13 @@ impl ReachService {
     async fn query_path_inner(
         &self,
         req: proto::QueryPathRequest,
-        deadline: Option<Instant>,
+        stop: &Stop,
     ) -> Result<proto::QueryPathResponse, Status> {
         self.check_signature(&req.workspace_signature)?;
         let start = self.point(req.start.as_ref(), || "start".to_string())?;
         let goal = self.point(req.goal.as_ref(), || "goal".to_string())?;
         self.require_built()?;
-        if deadline.is_some_and(|d| Instant::now() >= d) {
+        if stop.check().is_err() {
             return Err(Status::deadline_exceeded(
                 "deadline exceeded before the query started",
             ));
@@ -337,8 +342,15 @@ impl ReachService {
         let goal_q = anchor(req.goal_configuration);
         if start_q.is_some() || goal_q.is_some() {
             let engine = Arc::clone(&self.engine);
+            let stop = stop.clone();
             let result = blocking("QueryPath", move || {
-                engine.query_path_anchored(&start, &goal, start_q.as_deref(), goal_q.as_deref())
+                engine.query_path_anchored_until(
+                    &start,
+                    &goal,
+                    start_q.as_deref(),
+                    goal_q.as_deref(),
+                    &stop,
+                )
             })
             .await?
             .map_err(|e| engine_status(&e))?;
@@ -354,16 +366,19 @@ impl ReachService {
             return Ok(hit.into());
         }
         let engine = Arc::clone(&self.engine);
-        let result = blocking("QueryPath", move || engine.query_path(&start, &goal))
-            .await?
-            .map_err(|e| engine_status(&e))?;
+        let stop = stop.clone();
+        let result = blocking("QueryPath", move || {
+            engine.query_path_until(&start, &goal, &stop)
+        })
+        .await?
+        .map_err(|e| engine_status(&e))?;
         Ok(result.into())
     }
 
     async fn query_heuristic_inner(
         &self,
         req: proto::QueryHeuristicRequest,
-        deadline: Option<Instant>,
+        stop: &Stop,
     ) -> Result<proto::QueryHeuristicResponse, Status> {
         self.check_signature(&req.workspace_signature)?;
         let n = req.pairs.len();
@@ -387,15 +402,16 @@ impl ReachService {
         if pairs.is_empty() {
             return Ok(proto::QueryHeuristicResponse::default());
         }
-        if deadline.is_some_and(|d| Instant::now() >= d) {
-            return Err(Status::deadline_exceeded(format!(
-                "deadline exceeded after 0 of {n} pairs"
-            )));
+        if let Err(why) = stop.check() {
+            return Err(engine_status(&EngineError::stopped(why, 0, n)));
         }
         let engine = Arc::clone(&self.engine);
-        let answers = blocking("QueryHeuristic", move || engine.heuristic(&pairs, deadline))
-            .await?
-            .map_err(|e| engine_status(&e))?;
+        let stop = stop.clone();
+        let answers = blocking("QueryHeuristic", move || {
+            engine.heuristic_until(&pairs, &stop)
+        })
+        .await?
+        .map_err(|e| engine_status(&e))?;
         Ok(answers.into_iter().collect())
     }
 
@@ -482,8 +498,10 @@ impl Reachability for ReachService {
         &self,
         request: Request<proto::QueryPathRequest>,
     ) -> Result<Response<proto::QueryPathResponse>, Status> {
-        let received = Instant::now();
-        let deadline = request_deadline(&request, received);
+        let stop = call_stop(&request);
+        // Dropped with this future (the client cancelled, or the deadline passed and the guard
+        // layer answered): the blocking work sees the cancellation and stops.
+        let _cancel = stop.cancel_on_drop();
         let peer = request.remote_addr();
         let req = request.into_inner();
         tracing::debug!(
@@ -493,7 +511,7 @@ impl Reachability for ReachService {
             goal = ?req.goal,
             "request"
         );
-        self.query_path_inner(req, deadline)
+        self.query_path_inner(req, &stop)
             .await
             .map(Response::new)
             .map_err(|s| failed("QueryPath", peer, s))
@@ -503,18 +521,21 @@ impl Reachability for ReachService {
         &self,
         request: Request<proto::QueryHeuristicRequest>,
     ) -> Result<Response<proto::QueryHeuristicResponse>, Status> {
-        let received = Instant::now();
-        let deadline = engine_deadline(request_deadline(&request, received), received);
+        let stop = call_stop(&request);
+        // See `query_path`: dropping this future cancels the blocking work.
+        let _cancel = stop.cancel_on_drop();
         let peer = request.remote_addr();
         let req = request.into_inner();
         tracing::debug!(
             method = "QueryHeuristic",
             peer = ?peer,
             pairs = req.pairs.len(),
-            timeout_ms = deadline.map(|d| d.saturating_duration_since(received).as_millis()),
+            budget_ms = stop
+                .deadline()
+                .map(|d| d.saturating_duration_since(Instant::now()).as_millis()),
             "request"
         );
-        self.query_heuristic_inner(req, deadline)
+        self.query_heuristic_inner(req, &stop)
             .await
             .map(Response::new)
             .map_err(|s| failed("QueryHeuristic", peer, s))
@@ -706,16 +727,6 @@ mod tests {
     }
 
     #[test]
-    fn engine_deadline_leaves_a_margin() {
-        let now = Instant::now();
-        let d = engine_deadline(Some(now + Duration::from_secs(1)), now).expect("a deadline");
-        assert_eq!(d, now + Duration::from_millis(980));
-        let d = engine_deadline(Some(now + Duration::from_millis(100)), now).expect("a deadline");
-        assert_eq!(d, now + Duration::from_millis(95));
-        assert_eq!(engine_deadline(None, now), None);
-    }
-
-    #[test]
     fn errors_map_to_codes() {
         let code = |e: EngineError| engine_status(&e).code();
         let nan = QueryError::NotFinite {
@@ -745,6 +756,18 @@ mod tests {
             code(EngineError::Deadline { done: 1, total: 2 }),
             tonic::Code::DeadlineExceeded
         );
+        assert_eq!(
+            code(EngineError::Cancelled { done: 1, total: 2 }),
+            tonic::Code::Cancelled
+        );
+        for (why, want) in [
+            (Stopped::Cancelled, tonic::Code::Cancelled),
+            (Stopped::DeadlineExceeded, tonic::Code::DeadlineExceeded),
+        ] {
+            let s = engine_status(&EngineError::Query(QueryError::Stopped(why)));
+            assert_eq!(s.code(), want, "{why:?}");
+            assert!(s.message().contains(&why.to_string()), "{}", s.message());
+        }
         let locked = crate::store::StoreError::Locked {
             path: "/db".into(),
             message: "the database is locked by another process".into(),

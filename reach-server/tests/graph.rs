@@ -442,3 +442,90 @@ fn a_motion_over_the_state_cap_is_refused_not_coarsened() {
         "the cap is part of the signature"
     );
 }
+
+#[test]
+fn a_stopped_query_says_why_and_stores_nothing() {
+    use reach_server::stop::{Stop, Stopped};
+    let ws = workspace(WALLED);
+    let engine = Engine::open(Arc::clone(&ws), Arc::new(MemoryStore::new())).unwrap();
+    engine.build(&mut |_| {}).unwrap();
+    let (s, t) = (Point3::new(1.4, 0.8, 0.75), Point3::new(0.4, -1.5, 0.9));
+    let size = engine.graph_size();
+    // Already cancelled, or past its deadline: nothing is asked of the graph.
+    let cancelled = Stop::never();
+    cancelled.cancel();
+    let e = engine.query_path_until(&s, &t, &cancelled).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            EngineError::Query(QueryError::Stopped(Stopped::Cancelled))
+        ),
+        "{e:?}"
+    );
+    let expired = Stop::at(Some(std::time::Instant::now()));
+    let e = engine
+        .heuristic_until(&[(s, t), (t, s)], &expired)
+        .unwrap_err();
+    assert!(
+        matches!(e, EngineError::Deadline { done: 0, total: 2 }),
+        "{e:?}"
+    );
+    let e = engine.heuristic_until(&[(s, t)], &cancelled).unwrap_err();
+    assert!(
+        matches!(e, EngineError::Cancelled { done: 0, total: 1 }),
+        "{e:?}"
+    );
+    assert_eq!(engine.graph_size(), size, "nothing was added");
+    assert_eq!(
+        engine.stats().failures,
+        0,
+        "a stopped query is not a failure"
+    );
+    // A stop that does not fire: answered, then stored.
+    let answered = engine.query_path_until(&s, &t, &Stop::never()).unwrap();
+    assert!(!answered.from_library, "the stopped queries stored nothing");
+    assert!(engine.query_path(&s, &t).unwrap().from_library);
+}
+
+#[test]
+fn a_query_cancelled_while_it_runs_stops() {
+    use reach_server::stop::{Stop, Stopped};
+    // Edge checks at 0.1 mm / 0.1 mrad: the query runs long enough to be cancelled in the middle.
+    let ws = workspace(&WALLED.replace(
+        "seed = 3\n",
+        "seed = 3\nmax_base_step = 0.0001\nmax_joint_step = 0.0001\nmax_edge_states = 1000000\n",
+    ));
+    let engine = Arc::new(Engine::open(Arc::clone(&ws), Arc::new(MemoryStore::new())).unwrap());
+    engine.build(&mut |_| {}).unwrap();
+    let (s, t) = (Point3::new(1.4, 0.8, 0.75), Point3::new(0.4, -1.5, 0.9));
+    let stop = Stop::never();
+    let canceller = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            stop.cancel();
+        })
+    };
+    let r = engine.query_path_until(&s, &t, &stop);
+    canceller.join().unwrap();
+    assert!(
+        matches!(
+            r,
+            Err(EngineError::Query(QueryError::Stopped(Stopped::Cancelled)))
+        ),
+        "{r:?}"
+    );
+    // The graph is whole (every node reachable from the others is still one piece or the
+    // endpoints') and the library holds nothing.
+    let key = PathKey::new(&s, &t).0;
+    assert!(
+        engine
+            .store()
+            .get_path(ws.signature(), &key)
+            .unwrap()
+            .is_none()
+    );
+    engine.with_graph(|g| {
+        assert!(g.components() <= 3, "{} pieces", g.components());
+    });
+}

@@ -1,7 +1,9 @@
 //! The server under hostile or careless clients, over real TCP on 127.0.0.1 (the binary,
 //! started on port 0): echoed input is bounded, oversized requests are RESOURCE_EXHAUSTED and
 //! undecodable ones INVALID_ARGUMENT; connections over the cap are refused and logged, calls
-//! over a connection's stream limit wait, the limit flags are checked. Every test is bounded in time and its child is killed
+//! over a connection's stream limit wait, the limit flags are checked; an expired or cancelled
+//! QueryPath / QueryHeuristic is DEADLINE_EXCEEDED (whatever the request's size) or stops, and
+//! leaves the graph and the library as they were from then on. Every test is bounded in time and its child is killed
 //! even when an assertion fails.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
@@ -38,12 +40,17 @@ async fn bounded(what: &str, body: impl Future<Output = ()>) {
 
 /// A one-table scenario with a small graph (`n_nodes`), written into `dir`.
 fn scenario(dir: &Path, n_nodes: usize) -> PathBuf {
+    scenario_with(dir, n_nodes, "")
+}
+
+/// [`scenario`] with more `[graph]` lines.
+fn scenario_with(dir: &Path, n_nodes: usize, graph: &str) -> PathBuf {
     let text = format!(
         "robot = {ROBOT:?}\nname = \"hardening\"\n\n\
          [[box]]\nname = \"table\"\nkind = \"table\"\nsize = [0.8, 1.2, 0.1]\n\
          position = [1.6, 0.0, 0.6]\n\n\
          [graph]\nbounds_min = [0.3, -1.5, 0.7]\nbounds_max = [2.2, 1.5, 1.1]\n\
-         n_nodes = {n_nodes}\nseed = 5\n"
+         n_nodes = {n_nodes}\nseed = 5\n{graph}"
     );
     let path = dir.join("hardening.toml");
     std::fs::write(&path, text).unwrap();
@@ -384,4 +391,176 @@ fn limit_flags_are_documented_and_checked() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(flag), "{flag} {bad}: {err}");
     }
+}
+
+/// Points in the scenario's box from a seeded generator: mostly questions the library has not
+/// seen (many unreachable, each then costing the IK's every attempt).
+fn fresh_pairs(n: usize, seed: u64) -> Vec<reach_server::proto::PointPair> {
+    let mut state = seed;
+    let mut uniform = |lo: f64, hi: f64| {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        lo + (hi - lo) * ((state >> 11) as f64 / (1u64 << 53) as f64)
+    };
+    let mut point = || common::p3([uniform(0.3, 2.2), uniform(-1.5, 1.5), uniform(0.7, 1.1)]);
+    (0..n)
+        .map(|_| reach_server::proto::PointPair {
+            start: point(),
+            goal: point(),
+        })
+        .collect()
+}
+
+/// What changes when the graph or the library does work.
+fn work(s: &reach_server::proto::Stats) -> (u64, u64, u64, u64, u64) {
+    (
+        s.queries,
+        s.graph_queries,
+        s.edges_checked,
+        s.node_count,
+        s.edge_count,
+    )
+}
+
+/// Waits for the graph of the server on `channel` (built at start).
+async fn ready(channel: &Channel) {
+    common::wait_serving(channel, "", Duration::from_secs(40)).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_expired_query_path_is_deadline_exceeded_and_stores_nothing() {
+    bounded(
+        "an_expired_query_path_is_deadline_exceeded_and_stores_nothing",
+        async {
+            let dir = tempfile::tempdir().unwrap();
+            // Every edge check visits at least 100000 states: one uncached query checks many
+            // edges, each far longer than a millisecond, so it outlasts the deadline below.
+            let scenario = scenario_with(
+                dir.path(),
+                60,
+                "min_edge_steps = 100000\nmax_edge_states = 1000000\n",
+            );
+            let server = Server::start_logged(&scenario, &dir.path().join("db"), &[], "info");
+            let channel = server.channel().await;
+            ready(&channel).await;
+            let mut client = ReachabilityClient::new(channel.clone());
+            let ask = QueryPathRequest {
+                start: common::p3([1.4, 0.4, 0.8]),
+                goal: common::p3([0.6, 1.0, 0.9]),
+                ..QueryPathRequest::default()
+            };
+            let before = stats(&channel).await.unwrap();
+            let expiring = |timeout: Duration| {
+                let mut r = tonic::Request::new(ask.clone());
+                r.set_timeout(timeout);
+                r
+            };
+            let t0 = std::time::Instant::now();
+            let e = client
+                .query_path(expiring(Duration::from_millis(1000)))
+                .await
+                .expect_err("expires");
+            eprintln!("QueryPath expired after {:?}: {e:?}", t0.elapsed());
+            assert_eq!(e.code(), Code::DeadlineExceeded, "{e:?}");
+            // The stopped query ends its work: from a moment after the answer on, nothing changes.
+            tokio::time::sleep(Duration::from_millis(1000)).await;
+            let after = stats(&channel).await.unwrap();
+            tokio::time::sleep(Duration::from_millis(2500)).await;
+            let later = stats(&channel).await.unwrap();
+            assert_eq!(
+                work(&after),
+                work(&later),
+                "work went on after the deadline"
+            );
+            assert_eq!(
+                after.failures, before.failures,
+                "a stopped query is not a failure"
+            );
+            assert!(after.queries > before.queries, "the query was asked");
+            // Nothing was stored: asked again, the question is not a library hit (which would be
+            // answered at once) but expires again.
+            let e = client
+                .query_path(expiring(Duration::from_millis(1000)))
+                .await
+                .expect_err("not in the library");
+            assert_eq!(e.code(), Code::DeadlineExceeded, "{e:?}");
+        },
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn large_and_cancelled_heuristic_calls_stop() {
+    bounded("large_and_cancelled_heuristic_calls_stop", async {
+        let dir = tempfile::tempdir().unwrap();
+        let server = Server::start_logged(
+            &scenario(dir.path(), 60),
+            &dir.path().join("db"),
+            &[],
+            "info",
+        );
+        let channel = server.channel().await;
+        ready(&channel).await;
+
+        // 100000 pairs (6.5 MB) with a deadline: DEADLINE_EXCEEDED (it was tonic's CANCELLED
+        // "Timeout expired" when decoding used up part of the budget).
+        let mut big = tonic::Request::new(reach_server::proto::QueryHeuristicRequest {
+            workspace_signature: String::new(),
+            pairs: fresh_pairs(reach_server::MAX_HEURISTIC_PAIRS, 7),
+        });
+        big.set_timeout(Duration::from_millis(2500));
+        let t0 = std::time::Instant::now();
+        let e = ReachabilityClient::new(channel.clone())
+            .query_heuristic(big)
+            .await
+            .expect_err("expires");
+        eprintln!("100000 pairs expired after {:?}: {e:?}", t0.elapsed());
+        assert_eq!(e.code(), Code::DeadlineExceeded, "{e:?}");
+        tokio::time::sleep(Duration::from_millis(1000)).await;
+        let after = stats(&channel).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let later = stats(&channel).await.unwrap();
+        assert_eq!(
+            work(&after),
+            work(&later),
+            "work went on after the deadline"
+        );
+
+        // A call the client abandons: while it runs the graph answers pair after pair; once it
+        // is cancelled nothing changes any more.
+        let call = {
+            let channel = channel.clone();
+            tokio::spawn(async move {
+                ReachabilityClient::new(channel)
+                    .query_heuristic(reach_server::proto::QueryHeuristicRequest {
+                        workspace_signature: String::new(),
+                        pairs: fresh_pairs(5000, 11),
+                    })
+                    .await
+            })
+        };
+        let start = stats(&channel).await.unwrap();
+        let t0 = std::time::Instant::now();
+        loop {
+            let now = stats(&channel).await.unwrap();
+            if now.graph_queries >= start.graph_queries + 3 {
+                break;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "the call does no work: {now:?}"
+            );
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        call.abort();
+        assert!(call.await.is_err(), "the call was cancelled, not finished");
+        tokio::time::sleep(Duration::from_millis(1000)).await;
+        let after = stats(&channel).await.unwrap();
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        let later = stats(&channel).await.unwrap();
+        assert!(after.graph_queries >= start.graph_queries + 3);
+        assert_eq!(work(&after), work(&later), "work went on after the cancel");
+    })
+    .await;
 }
