@@ -7,6 +7,11 @@
 //! server keeps serving. Until the graph is built, queries are refused with FAILED_PRECONDITION
 //! at once (they do not wait for a running build), and health reports NOT_SERVING.
 //!
+//! Deadlines and cancellation: QueryPath and QueryHeuristic hand the engine a [`Stop`] with the
+//! call's deadline (set by [`crate::guard`] when the request arrived) and a cancellation flag
+//! that a [`crate::stop::CancelOnDrop`] sets when the handler is dropped (the client reset the
+//! call, or the guard answered DEADLINE_EXCEEDED), so the blocking work stops with the call.
+//!
 //! Health: both the overall status (service `""`) and `rlgp.reach.v1.Reachability` are
 //! NOT_SERVING until the graph is built, SERVING after, and NOT_SERVING again once shutdown
 //! starts (before in-flight requests are drained).
