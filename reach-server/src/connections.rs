@@ -19,6 +19,42 @@ use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tokio_stream::{Stream, StreamExt as _};
 use tonic::transport::server::{Connected, TcpConnectInfo};
 
+/// File descriptors kept for everything but connections (the database's files, the listener,
+/// stdout and stderr, the runtime) when the cap is fitted under the open-file limit.
+pub const RESERVED_DESCRIPTORS: u64 = 32;
+
+/// The cap on connections for a `requested` cap under an open-file limit of `open_files`
+/// (`ulimit -n`; `None`: unlimited): the requested cap, or, when that would not leave
+/// [`RESERVED_DESCRIPTORS`] free, as many as do (at least 1), with the WARN text that says
+/// so. Above the limit, `accept` would fail for lack of descriptors, with nobody told, and the
+/// database could no longer open its files.
+pub fn fit_to_open_file_limit(
+    requested: usize,
+    open_files: Option<u64>,
+) -> (usize, Option<String>) {
+    let Some(limit) = open_files else {
+        return (requested, None);
+    };
+    let room =
+        usize::try_from(limit.saturating_sub(RESERVED_DESCRIPTORS).max(1)).unwrap_or(usize::MAX);
+    if requested <= room {
+        return (requested, None);
+    }
+    (
+        room,
+        Some(format!(
+            "--max-connections {requested} lowered to {room}: the open-file limit is {limit} \
+             (ulimit -n) and the server keeps {RESERVED_DESCRIPTORS} descriptors for its \
+             database and logs"
+        )),
+    )
+}
+
+/// The process's open-file limit (the soft one), `None` when unlimited.
+pub fn open_file_limit() -> Option<u64> {
+    rustix::process::getrlimit(rustix::process::Resource::Nofile).current
+}
+
 /// Shortest time between two WARN lines about refused connections.
 const REFUSAL_LOG_EVERY: Duration = Duration::from_secs(1);
 
@@ -141,6 +177,21 @@ pub fn limit_connections(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cap_fits_under_the_open_file_limit() {
+        assert_eq!(fit_to_open_file_limit(256, None), (256, None));
+        assert_eq!(fit_to_open_file_limit(256, Some(1024)), (256, None));
+        assert_eq!(fit_to_open_file_limit(32, Some(64)), (32, None));
+        let (cap, why) = fit_to_open_file_limit(256, Some(64));
+        assert_eq!(cap, 32);
+        let why = why.expect("a reason");
+        assert!(
+            why.contains("--max-connections 256 lowered to 32") && why.contains("is 64"),
+            "{why}"
+        );
+        assert_eq!(fit_to_open_file_limit(10, Some(8)).0, 1, "never 0");
+    }
 
     #[tokio::test]
     async fn connections_over_the_limit_are_closed_and_a_freed_permit_admits_the_next() {

@@ -159,10 +159,19 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             .and_then(|()| out.flush())
             .map_err(|e| anyhow!("cannot write to stdout: {e}"))?;
     }
+    let mut options = cli.serve_options();
+    let (cap, lowered) = reach_server::connections::fit_to_open_file_limit(
+        options.max_connections,
+        reach_server::connections::open_file_limit(),
+    );
+    if let Some(why) = lowered {
+        tracing::warn!("{why}");
+    }
+    options.max_connections = cap;
     tracing::info!(
         %addr,
         db = %cli.db.display(),
-        max_connections = cli.max_connections,
+        max_connections = options.max_connections,
         max_concurrent_streams = cli.max_concurrent_streams,
         reflection = cli.reflection,
         "serving"
@@ -177,7 +186,6 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         };
         tracing::info!("{name} received");
     };
-    let options = cli.serve_options();
     let server = tokio::spawn(async move {
         service::serve_with(svc_for_server, listener, &options, shutdown).await
     });

@@ -113,11 +113,13 @@ async fn raw_call(
 async fn echoed_input_is_bounded() {
     bounded("echoed_input_is_bounded", async {
         let dir = tempfile::tempdir().unwrap();
-        let server = Server::start_logged(
+        let log = dir.path().join("server.log");
+        let server = Server::start_log_to(
             &scenario(dir.path(), 20),
             &dir.path().join("db"),
             &["--no-build"],
             "info",
+            &log,
         );
         let mut client = ReachabilityClient::new(server.channel().await);
         // A 1 MiB wrong signature: the status names it by its first 64 characters and its
@@ -160,6 +162,14 @@ async fn echoed_input_is_bounded() {
             "{}",
             e.message()
         );
+        // The INFO log line of the failed request carries the same bounded text.
+        let text = std::fs::read_to_string(&log).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.contains("(1048576 bytes)"))
+            .unwrap_or_else(|| panic!("no log line names the signature's length:\n{text}"));
+        assert!(line.len() < 1000, "{} bytes in one log line", line.len());
+        assert!(text.len() < 64 * 1024, "{} bytes of log", text.len());
     })
     .await;
 }
@@ -563,4 +573,38 @@ async fn large_and_cancelled_heuristic_calls_stop() {
         assert_eq!(work(&after), work(&later), "work went on after the cancel");
     })
     .await;
+}
+
+#[test]
+fn the_connection_cap_fits_under_the_open_file_limit() {
+    // Under `ulimit -n 64` the default cap (256) would run the server out of descriptors: it is
+    // lowered to 32, and said so at start.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = scenario(dir.path(), 20);
+    let db = dir.path().join("db");
+    let bin = env!("CARGO_BIN_EXE_reach-server");
+    let run = |extra: &str| {
+        let script = format!(
+            "ulimit -n 64 && exec \"$0\" --scenario \"$1\" --db \"$2\" --listen 127.0.0.1:0 \
+             --no-build {extra} & pid=$!; sleep 2; kill $pid; wait $pid"
+        );
+        let out = std::process::Command::new("sh")
+            .args(["-c", &script, bin])
+            .arg(&scenario)
+            .arg(&db)
+            .env("RUST_LOG", "info")
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let log = run("");
+    assert!(
+        log.contains("--max-connections 256 lowered to 32: the open-file limit is 64"),
+        "{log}"
+    );
+    assert!(log.contains("max_connections=32"), "{log}");
+    // A cap that fits is kept, without a warning.
+    let log = run("--max-connections 20");
+    assert!(!log.contains("lowered"), "{log}");
+    assert!(log.contains("max_connections=20"), "{log}");
 }
