@@ -104,9 +104,10 @@ where
                         let timeout = timeout.unwrap_or_default();
                         let method = method.unwrap_or_default();
                         let message = format!(
-                            "deadline exceeded: the call's {} ms ran out after {} ms",
-                            timeout.as_millis(),
-                            arrived.elapsed().as_millis()
+                            "deadline exceeded: answered {} ms into a {} ms deadline, just \
+                             before it passes for the client",
+                            arrived.elapsed().as_millis(),
+                            timeout.as_millis()
                         );
                         tracing::info!(method, "request failed: {message}");
                         return Ok(tonic::Status::deadline_exceeded(message).into_http());
