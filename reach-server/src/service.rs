@@ -1,10 +1,16 @@
 //! The gRPC service: [`ReachService`] implements `rlgp.reach.v1.Reachability` over an
-//! [`Engine`], and [`serve`] runs it with health checking and reflection.
+//! [`Engine`], and [`serve_with`] runs it with health checking, optional reflection and the
+//! connection limits of [`ServeOptions`].
 //!
 //! Every engine call is synchronous and may be heavy (a build takes seconds, an uncached query
 //! milliseconds), so each runs on tokio's blocking pool; a panic there becomes INTERNAL and the
 //! server keeps serving. Until the graph is built, queries are refused with FAILED_PRECONDITION
 //! at once (they do not wait for a running build), and health reports NOT_SERVING.
+//!
+//! Deadlines and cancellation: QueryPath and QueryHeuristic hand the engine a [`Stop`] with the
+//! call's deadline (set by [`crate::guard`] when the request arrived) and a cancellation flag
+//! that a [`crate::stop::CancelOnDrop`] sets when the handler is dropped (the client reset the
+//! call, or the guard answered DEADLINE_EXCEEDED), so the blocking work stops with the call.
 //!
 //! Health: both the overall status (service `""`) and `rlgp.reach.v1.Reachability` are
 //! NOT_SERVING until the graph is built, SERVING after, and NOT_SERVING again once shutdown
@@ -18,16 +24,17 @@ use std::time::{Duration, Instant};
 
 use prost::Message as _;
 use tokio::sync::{mpsc, watch};
-use tokio_stream::StreamExt as _;
-use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 use tonic_health::ServingStatus;
 use tonic_health::pb::health_server::HealthServer;
 use tonic_health::server::{HealthReporter, HealthService};
 
+use crate::echo::echo;
 use crate::engine::{Engine, EngineError};
 use crate::graph::{BuildReport, GraphError, QueryError};
 use crate::proto::{self, reachability_server::Reachability};
+use crate::stop::{Stop, Stopped};
 use crate::store::StoreError;
 
 /// Most pairs one QueryHeuristic request may carry (larger requests are INVALID_ARGUMENT).
@@ -165,8 +172,9 @@ impl ReachService {
             return Ok(());
         }
         Err(Status::failed_precondition(format!(
-            "workspace signature mismatch: the request is for {given}, this server serves {ours} \
-             (send an empty workspace_signature to skip the check)"
+            "workspace signature mismatch: the request is for {}, this server serves {ours} \
+             (send an empty workspace_signature to skip the check)",
+            echo(given)
         )))
     }
 
@@ -213,6 +221,10 @@ pub fn engine_status(e: &EngineError) -> Status {
                 Status::not_found(q.to_string())
             }
             QueryError::NotBuilt => not_built(),
+            QueryError::Stopped(why) => match why {
+                Stopped::Cancelled => Status::cancelled(q.to_string()),
+                Stopped::DeadlineExceeded => Status::deadline_exceeded(q.to_string()),
+            },
         },
         EngineError::Graph(g) => match g {
             GraphError::TooFewNodes { .. } => {
@@ -228,6 +240,7 @@ pub fn engine_status(e: &EngineError) -> Status {
             | StoreError::Mismatch { .. } => Status::internal(s.to_string()),
         },
         EngineError::Deadline { .. } => Status::deadline_exceeded(e.to_string()),
+        EngineError::Cancelled { .. } => Status::cancelled(e.to_string()),
     }
 }
 
@@ -255,11 +268,21 @@ async fn blocking<T: Send + 'static>(
     })
 }
 
-/// The client's deadline from the `grpc-timeout` request header, counted from `received`.
-fn request_deadline<T>(request: &Request<T>, received: Instant) -> Option<Instant> {
-    let value = request.metadata().get("grpc-timeout")?.to_str().ok()?;
-    let timeout = parse_grpc_timeout(value)?;
-    received.checked_add(timeout)
+/// The stop condition of a call: its deadline as the guard layer set it
+/// ([`crate::guard::CallDeadline`]: slightly before the client's, counted from the request's
+/// arrival), or, for a service run without the layer, from the `grpc-timeout` header counted
+/// from now.
+fn call_stop<T>(request: &Request<T>) -> Stop {
+    let deadline = request
+        .extensions()
+        .get::<crate::guard::CallDeadline>()
+        .map(|d| d.0)
+        .or_else(|| {
+            let value = request.metadata().get("grpc-timeout")?.to_str().ok()?;
+            let timeout = parse_grpc_timeout(value)?;
+            Some(crate::guard::answer_by(Instant::now(), timeout))
+        });
+    Stop::at(deadline)
 }
 
 /// Parses a `grpc-timeout` value: at most 8 ASCII digits and a unit (`H` hours, `M` minutes,
@@ -279,17 +302,6 @@ pub fn parse_grpc_timeout(value: &str) -> Option<Duration> {
         'u' => Duration::from_micros(n),
         'n' => Duration::from_nanos(n),
         _ => return None,
-    })
-}
-
-/// The deadline the engine works to: a little before the client's, so that our
-/// DEADLINE_EXCEEDED (saying how far it got) reaches the client before its own timer fires
-/// and before tonic cancels the call.
-fn engine_deadline(client: Option<Instant>, received: Instant) -> Option<Instant> {
-    client.map(|d| {
-        let budget = d.saturating_duration_since(received);
-        let margin = (budget / 20).min(Duration::from_millis(20));
-        d.checked_sub(margin).unwrap_or(d)
     })
 }
 
@@ -319,13 +331,13 @@ impl ReachService {
     async fn query_path_inner(
         &self,
         req: proto::QueryPathRequest,
-        deadline: Option<Instant>,
+        stop: &Stop,
     ) -> Result<proto::QueryPathResponse, Status> {
         self.check_signature(&req.workspace_signature)?;
         let start = self.point(req.start.as_ref(), || "start".to_string())?;
         let goal = self.point(req.goal.as_ref(), || "goal".to_string())?;
         self.require_built()?;
-        if deadline.is_some_and(|d| Instant::now() >= d) {
+        if stop.check().is_err() {
             return Err(Status::deadline_exceeded(
                 "deadline exceeded before the query started",
             ));
@@ -335,8 +347,15 @@ impl ReachService {
         let goal_q = anchor(req.goal_configuration);
         if start_q.is_some() || goal_q.is_some() {
             let engine = Arc::clone(&self.engine);
+            let stop = stop.clone();
             let result = blocking("QueryPath", move || {
-                engine.query_path_anchored(&start, &goal, start_q.as_deref(), goal_q.as_deref())
+                engine.query_path_anchored_until(
+                    &start,
+                    &goal,
+                    start_q.as_deref(),
+                    goal_q.as_deref(),
+                    &stop,
+                )
             })
             .await?
             .map_err(|e| engine_status(&e))?;
@@ -352,16 +371,19 @@ impl ReachService {
             return Ok(hit.into());
         }
         let engine = Arc::clone(&self.engine);
-        let result = blocking("QueryPath", move || engine.query_path(&start, &goal))
-            .await?
-            .map_err(|e| engine_status(&e))?;
+        let stop = stop.clone();
+        let result = blocking("QueryPath", move || {
+            engine.query_path_until(&start, &goal, &stop)
+        })
+        .await?
+        .map_err(|e| engine_status(&e))?;
         Ok(result.into())
     }
 
     async fn query_heuristic_inner(
         &self,
         req: proto::QueryHeuristicRequest,
-        deadline: Option<Instant>,
+        stop: &Stop,
     ) -> Result<proto::QueryHeuristicResponse, Status> {
         self.check_signature(&req.workspace_signature)?;
         let n = req.pairs.len();
@@ -385,15 +407,16 @@ impl ReachService {
         if pairs.is_empty() {
             return Ok(proto::QueryHeuristicResponse::default());
         }
-        if deadline.is_some_and(|d| Instant::now() >= d) {
-            return Err(Status::deadline_exceeded(format!(
-                "deadline exceeded after 0 of {n} pairs"
-            )));
+        if let Err(why) = stop.check() {
+            return Err(engine_status(&EngineError::stopped(why, 0, n)));
         }
         let engine = Arc::clone(&self.engine);
-        let answers = blocking("QueryHeuristic", move || engine.heuristic(&pairs, deadline))
-            .await?
-            .map_err(|e| engine_status(&e))?;
+        let stop = stop.clone();
+        let answers = blocking("QueryHeuristic", move || {
+            engine.heuristic_until(&pairs, &stop)
+        })
+        .await?
+        .map_err(|e| engine_status(&e))?;
         Ok(answers.into_iter().collect())
     }
 
@@ -480,8 +503,10 @@ impl Reachability for ReachService {
         &self,
         request: Request<proto::QueryPathRequest>,
     ) -> Result<Response<proto::QueryPathResponse>, Status> {
-        let received = Instant::now();
-        let deadline = request_deadline(&request, received);
+        let stop = call_stop(&request);
+        // Dropped with this future (the client cancelled, or the deadline passed and the guard
+        // layer answered): the blocking work sees the cancellation and stops.
+        let _cancel = stop.cancel_on_drop();
         let peer = request.remote_addr();
         let req = request.into_inner();
         tracing::debug!(
@@ -491,7 +516,7 @@ impl Reachability for ReachService {
             goal = ?req.goal,
             "request"
         );
-        self.query_path_inner(req, deadline)
+        self.query_path_inner(req, &stop)
             .await
             .map(Response::new)
             .map_err(|s| failed("QueryPath", peer, s))
@@ -501,18 +526,21 @@ impl Reachability for ReachService {
         &self,
         request: Request<proto::QueryHeuristicRequest>,
     ) -> Result<Response<proto::QueryHeuristicResponse>, Status> {
-        let received = Instant::now();
-        let deadline = engine_deadline(request_deadline(&request, received), received);
+        let stop = call_stop(&request);
+        // See `query_path`: dropping this future cancels the blocking work.
+        let _cancel = stop.cancel_on_drop();
         let peer = request.remote_addr();
         let req = request.into_inner();
         tracing::debug!(
             method = "QueryHeuristic",
             peer = ?peer,
             pairs = req.pairs.len(),
-            timeout_ms = deadline.map(|d| d.saturating_duration_since(received).as_millis()),
+            budget_ms = stop
+                .deadline()
+                .map(|d| d.saturating_duration_since(Instant::now()).as_millis()),
             "request"
         );
-        self.query_heuristic_inner(req, deadline)
+        self.query_heuristic_inner(req, &stop)
             .await
             .map(Response::new)
             .map_err(|s| failed("QueryHeuristic", peer, s))
@@ -543,47 +571,92 @@ impl Reachability for ReachService {
     }
 }
 
-/// Serves `engine` on `listener` until `shutdown` completes: the Reachability service, health
-/// (`grpc.health.v1.Health`) and reflection (v1 and v1alpha). See [`serve_service`].
+/// How [`serve_with`] treats connections, and whether it offers reflection. `Default` gives the
+/// documented defaults, which the `reach-server` flags of the same names override.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ServeOptions {
+    /// Most connections open at once; one accepted beyond it is closed at once and logged at
+    /// WARN (default 256).
+    pub max_connections: usize,
+    /// Most concurrent streams (calls) per HTTP/2 connection, `SETTINGS_MAX_CONCURRENT_STREAMS`;
+    /// a client queues calls beyond it (default 64).
+    pub max_concurrent_streams: u32,
+    /// HTTP/2 keepalive: the server pings a connection this often (`None`: never; default
+    /// 60 s) ...
+    pub http2_keepalive_interval: Option<Duration>,
+    /// ... and closes it when a ping is not answered within this (default 20 s).
+    pub http2_keepalive_timeout: Duration,
+    /// TCP keepalive: idle time before the kernel probes a connection (`None`: off; default
+    /// 60 s), so that a peer that vanished without a FIN is noticed.
+    pub tcp_keepalive: Option<Duration>,
+    /// Serve gRPC reflection (v1 and v1alpha); off by default.
+    pub reflection: bool,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        ServeOptions {
+            max_connections: 256,
+            max_concurrent_streams: 64,
+            http2_keepalive_interval: Some(Duration::from_secs(60)),
+            http2_keepalive_timeout: Duration::from_secs(20),
+            tcp_keepalive: Some(Duration::from_secs(60)),
+            reflection: false,
+        }
+    }
+}
+
+/// Serves `engine` on `listener` until `shutdown` completes: the Reachability service and
+/// health (`grpc.health.v1.Health`), with the default [`ServeOptions`] (no reflection). See
+/// [`serve_with`].
 ///
 /// # Errors
-/// [`ServeError`] when reflection cannot be set up or the transport fails.
+/// [`ServeError`] when the transport fails.
 pub async fn serve(
     engine: Arc<Engine>,
     listener: tokio::net::TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
     let service = ReachService::new(engine).await;
-    serve_service(service, listener, shutdown).await
+    serve_with(service, listener, &ServeOptions::default(), shutdown).await
 }
 
-/// Serves `service` on `listener` until `shutdown` completes. Then health turns NOT_SERVING,
-/// the listener closes, and in-flight requests are drained (for at most [`DRAIN_TIMEOUT`];
-/// connections still open after that are left to the runtime's shutdown).
+/// Serves `service` on `listener` with `options` until `shutdown` completes. Then health turns
+/// NOT_SERVING, the listener closes, and in-flight requests are drained (for at most
+/// [`DRAIN_TIMEOUT`]; connections still open after that are left to the runtime's shutdown).
 ///
 /// # Errors
 /// [`ServeError`] when reflection cannot be set up or the transport fails.
-pub async fn serve_service(
+pub async fn serve_with(
     service: ReachService,
     listener: tokio::net::TcpListener,
+    options: &ServeOptions,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let reflection_v1 = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()?;
-    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1alpha()?;
+    let (reflection_v1, reflection_v1alpha) = if options.reflection {
+        (
+            Some(
+                tonic_reflection::server::Builder::configure()
+                    .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+                    .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+                    .build_v1()?,
+            ),
+            Some(
+                tonic_reflection::server::Builder::configure()
+                    .register_encoded_file_descriptor_set(proto::FILE_DESCRIPTOR_SET)
+                    .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+                    .build_v1alpha()?,
+            ),
+        )
+    } else {
+        (None, None)
+    };
     let local = listener.local_addr().ok();
-    let incoming = TcpListenerStream::new(listener).map(|conn| {
-        conn.and_then(|stream| {
-            // Small request/response pairs: do not let Nagle hold them back.
-            stream.set_nodelay(true)?;
-            Ok(stream)
-        })
-    });
+    // Small request/response pairs: do not let Nagle hold them back.
+    let incoming = tonic::transport::server::TcpIncoming::from(listener)
+        .with_nodelay(Some(true))
+        .with_keepalive(options.tcp_keepalive);
+    let incoming = crate::connections::limit_connections(incoming, options.max_connections);
 
     let (draining_tx, mut draining_rx) = watch::channel(false);
     let health = service.clone();
@@ -594,11 +667,20 @@ pub async fn serve_service(
         let _ = draining_tx.send(true);
     };
 
-    tracing::debug!(addr = ?local, "serving {SERVICE_NAME}, health and reflection");
+    tracing::debug!(
+        addr = ?local,
+        ?options,
+        "serving {SERVICE_NAME} and health{}",
+        if options.reflection { " and reflection" } else { "" }
+    );
     let server = tonic::transport::Server::builder()
+        .max_concurrent_streams(options.max_concurrent_streams)
+        .http2_keepalive_interval(options.http2_keepalive_interval)
+        .http2_keepalive_timeout(Some(options.http2_keepalive_timeout))
+        .layer(crate::guard::GuardLayer)
         .add_service(service.health_server())
-        .add_service(reflection_v1)
-        .add_service(reflection_v1alpha)
+        .add_optional_service(reflection_v1)
+        .add_optional_service(reflection_v1alpha)
         .add_service(service.into_server())
         .serve_with_incoming_shutdown(incoming, signal);
     tokio::pin!(server);
@@ -650,16 +732,6 @@ mod tests {
     }
 
     #[test]
-    fn engine_deadline_leaves_a_margin() {
-        let now = Instant::now();
-        let d = engine_deadline(Some(now + Duration::from_secs(1)), now).expect("a deadline");
-        assert_eq!(d, now + Duration::from_millis(980));
-        let d = engine_deadline(Some(now + Duration::from_millis(100)), now).expect("a deadline");
-        assert_eq!(d, now + Duration::from_millis(95));
-        assert_eq!(engine_deadline(None, now), None);
-    }
-
-    #[test]
     fn errors_map_to_codes() {
         let code = |e: EngineError| engine_status(&e).code();
         let nan = QueryError::NotFinite {
@@ -689,6 +761,18 @@ mod tests {
             code(EngineError::Deadline { done: 1, total: 2 }),
             tonic::Code::DeadlineExceeded
         );
+        assert_eq!(
+            code(EngineError::Cancelled { done: 1, total: 2 }),
+            tonic::Code::Cancelled
+        );
+        for (why, want) in [
+            (Stopped::Cancelled, tonic::Code::Cancelled),
+            (Stopped::DeadlineExceeded, tonic::Code::DeadlineExceeded),
+        ] {
+            let s = engine_status(&EngineError::Query(QueryError::Stopped(why)));
+            assert_eq!(s.code(), want, "{why:?}");
+            assert!(s.message().contains(&why.to_string()), "{}", s.message());
+        }
         let locked = crate::store::StoreError::Locked {
             path: "/db".into(),
             message: "the database is locked by another process".into(),
