@@ -71,10 +71,33 @@ def test_connection_failure_is_one_error_line(tmp_path: Path) -> None:
     assert not (tmp_path / "x.png").exists()
 
 
-def test_bad_arguments_exit_2(server: RunningServer) -> None:
+def test_bad_arguments_are_one_error_line(server: RunningServer) -> None:
     r = run("-m", "rlgp", "plot-graph", "--server", server.address, "--out", "x.png",
             "--path", "1,2", "3,4,5")
-    assert r.returncode == 2 and "X,Y,Z" in r.stderr
+    assert r.returncode == 1 and "X,Y,Z" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert r.stderr.startswith("error: ")
+    # A missing argument and an unknown command alike.
+    for args in (["stats"], ["nope", "--server", server.address]):
+        r = run("-m", "rlgp", *args)
+        assert r.returncode == 1, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    # Help is not an error.
+    r = run("-m", "rlgp", "--help")
+    assert r.returncode == 0 and "stats" in r.stdout
+
+
+def test_a_reader_that_goes_away_is_not_an_error(server: RunningServer) -> None:
+    # `python -m rlgp stats | head -0`: the pipe is closed before anything is written.
+    p = subprocess.Popen(
+        [sys.executable, "-m", "rlgp", "stats", "--server", server.address],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+    )
+    assert p.stdout is not None and p.stderr is not None
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 0, err
+    assert "BrokenPipe" not in err and "Traceback" not in err, err
 
 
 def test_example_script(server: RunningServer, tmp_path: Path) -> None:

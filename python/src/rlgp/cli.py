@@ -5,8 +5,9 @@
     python -m rlgp plot-graph --server 127.0.0.1:50051 --out graph.png [--path X,Y,Z X,Y,Z]...
 
 A ``--path`` without a path (NOT_FOUND) is left out of the plot with a warning on stderr.
-Exit codes: 0 done, 1 the server failed or could not be reached (one ``error: ...`` line on
-stderr), 2 bad command-line arguments.
+Exit codes: 0 done; 1 the server failed or could not be reached, or bad command-line
+arguments (one ``error: ...`` line on stderr either way). Output cut short by its reader
+(``python -m rlgp stats | head``) ends quietly.
 """
 
 from __future__ import annotations
@@ -14,9 +15,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -47,11 +49,19 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a usage error as one ``error: ...`` line and exit 1, like any bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"error: {self.prog}: {message} (--help for usage)", file=sys.stderr)
+        sys.exit(1)
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="python -m rlgp", description="Tools for the R-LGP reachability server."
     )
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument(
         "--server", required=True, metavar="ADDR", help="reach-server address, host:port"
     )
@@ -138,7 +148,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         with ReachClient(args.server, timeout=args.timeout) as client:
-            return _COMMANDS[args.command](client, args)
+            code = _COMMANDS[args.command](client, args)
+            sys.stdout.flush()
+            return code
+    except BrokenPipeError:
+        # The reader went away (`| head`): what it did not read is not wanted. Point stdout at
+        # nothing so the interpreter's own flush at exit stays quiet too.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except Unavailable as e:
         print(f"error: cannot reach the server at {args.server}: {e.message}", file=sys.stderr)
         return 1
