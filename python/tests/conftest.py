@@ -1,7 +1,8 @@
 """Fixtures that run the real ``reach-server`` binary on 127.0.0.1:0.
 
-The binary is ``$RLGP_REACH_SERVER`` or ``../target/debug/reach-server`` relative to ``python/``
-(``cargo build -p reach-server``). Each server gets a small scenario (the PR2 and one table,
+The binary is ``$RLGP_REACH_SERVER``, or else the newer of ``../target/debug/reach-server`` and
+``../target/release/reach-server`` relative to ``python/`` (``cargo build -p reach-server``, with
+or without ``--release``). Each server gets a small scenario (the PR2 and one table,
 60 nodes) in its own temporary folder, is started with ``--no-build``, and is stopped with
 SIGTERM at teardown (killed if it does not exit in time).
 """
@@ -47,15 +48,20 @@ n_nodes = {n_nodes}
 
 def server_binary() -> Path:
     env = os.environ.get("RLGP_REACH_SERVER")
-    path = Path(env) if env else PYTHON_DIR / ".." / "target" / "debug" / "reach-server"
-    path = path.resolve()
-    if not path.is_file() or not os.access(path, os.X_OK):
+    target = (PYTHON_DIR / ".." / "target").resolve()
+    if env:
+        candidates = [Path(env).resolve()]
+    else:
+        candidates = [target / profile / "reach-server" for profile in ("debug", "release")]
+    built = [p for p in candidates if p.is_file() and os.access(p, os.X_OK)]
+    if not built:
         pytest.fail(
-            f"reach-server binary not found at {path}: run `cargo build -p reach-server` "
-            "or set RLGP_REACH_SERVER to the binary",
+            f"reach-server binary not found at {' or '.join(str(p) for p in candidates)}: run "
+            "`cargo build -p reach-server` or set RLGP_REACH_SERVER to the binary",
             pytrace=False,
         )
-    return path
+    # The newest build: a stale debug binary does not shadow a fresh release one.
+    return max(built, key=lambda p: p.stat().st_mtime)
 
 
 @dataclass
