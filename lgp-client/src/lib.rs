@@ -4,6 +4,7 @@
 
 pub mod actions;
 pub mod bench;
+pub mod check;
 pub mod drawer;
 pub mod drive;
 pub mod graph_svg;

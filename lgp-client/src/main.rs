@@ -34,6 +34,9 @@ enum Command {
     /// Robot models: inspect a description, solve inverse kinematics.
     #[command(subcommand)]
     Robot(RobotCommand),
+    /// Scenario files: check one without planning it.
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
     /// Plan a scenario end to end and write plan.json and plan.svg.
     Plan(PlanArgs),
     /// Check a plan.json again with the independent verifier (the scenario rebuilt for the
@@ -160,6 +163,23 @@ struct PlanArgs {
     /// `"status": "timeout"` (or returns the best verified plan found by then)
     #[arg(long, value_name = "SECONDS")]
     timeout: Option<f64>,
+}
+
+#[derive(Debug, Subcommand)]
+enum ScenarioCommand {
+    /// Validate a scenario file for some seeds without planning: everything `lgp plan` would
+    /// refuse, and a start posture or an object outside the graph's box. Exit 0 when it is
+    /// fine, 1 with one line per problem.
+    Check(ScenarioCheckArgs),
+}
+
+#[derive(Debug, Args)]
+struct ScenarioCheckArgs {
+    /// The scenario file.
+    scenario: PathBuf,
+    /// Seeds to check, e.g. `1-10` or `1,3,7` (each places the objects anew).
+    #[arg(long, default_value = "1-10")]
+    seeds: String,
 }
 
 #[derive(Debug, Subcommand)]
@@ -422,6 +442,54 @@ fn server_connection(
         Some(grpc) => Ok(grpc),
         None => Ok(Box::new(Grpc::connect(url, Some(signature))?)),
     }
+}
+
+/// Seeds from `1-10`, `1,3,7` or a mix; at most 100,000.
+fn parse_seeds(text: &str) -> anyhow::Result<Vec<u64>> {
+    let bad = || anyhow::anyhow!("--seeds {}: expected e.g. 1-10 or 1,3,7", short(text));
+    let mut out = Vec::new();
+    for part in text.split(',') {
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (a.trim().parse::<u64>(), b.trim().parse::<u64>()),
+            None => (part.trim().parse::<u64>(), part.trim().parse::<u64>()),
+        };
+        let (lo, hi) = (lo.map_err(|_| bad())?, hi.map_err(|_| bad())?);
+        if lo > hi || hi - lo >= 100_000 || out.len() as u64 + (hi - lo) >= 100_000 {
+            return Err(bad());
+        }
+        out.extend(lo..=hi);
+    }
+    Ok(out)
+}
+
+fn scenario_check(a: &ScenarioCheckArgs) -> anyhow::Result<()> {
+    let seeds = parse_seeds(&a.seeds)?;
+    let report = lgp::check::check_scenario(&a.scenario, &seeds)?;
+    let [lo, hi] = report.bounds;
+    if report.problems.is_empty() {
+        println!(
+            "{}: scenario '{}' is fine for seeds {}: {} objects, the start and every object inside the graph's box [{:.2}, {:.2}, {:.2}] .. [{:.2}, {:.2}, {:.2}]",
+            a.scenario.display(),
+            report.name,
+            a.seeds,
+            report.objects,
+            lo[0],
+            lo[1],
+            lo[2],
+            hi[0],
+            hi[1],
+            hi[2]
+        );
+        return Ok(());
+    }
+    for p in &report.problems {
+        eprintln!("{}: {p}", a.scenario.display());
+    }
+    anyhow::bail!(
+        "{}: {} problem(s); `lgp plan` would fail on them",
+        a.scenario.display(),
+        report.problems.len()
+    )
 }
 
 /// The parts of a plan.json the verifier reads.
@@ -1020,6 +1088,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Robot(RobotCommand::Inspect(a)) => inspect(a),
         Command::Robot(RobotCommand::Ik(a)) => ik(a),
+        Command::Scenario(ScenarioCommand::Check(a)) => scenario_check(a),
         Command::Plan(a) => plan_command(a),
         Command::Verify(a) => verify_command(a),
         Command::Bench(a) => bench_command(a),
