@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! reach-server --scenario scenarios/sorting.toml [--db ./reach-db] [--listen 127.0.0.1:50051]
-//!     [--no-build] [--reflection] [--max-connections 256] [--max-concurrent-streams 64]
+//!     [--no-build] [--recover] [--reflection] [--max-connections 256] [--max-concurrent-streams 64]
 //!     [--keepalive-interval 60] [--keepalive-timeout 20] [--tcp-keepalive 60]
 //! ```
 //!
@@ -11,7 +11,8 @@
 //! database, it is built in the background while the server already answers (health
 //! NOT_SERVING and queries FAILED_PRECONDITION until it is built). SIGTERM or SIGINT: health
 //! NOT_SERVING, stop accepting, drain in-flight requests, flush the database, exit 0. Setup
-//! failures print one `error: ...` line on stderr and exit 1.
+//! failures print one `error: ...` line on stderr and exit 1; so does a damaged database
+//! (naming what is wrong), unless `--recover` moves it aside and keeps what still checks.
 
 use std::io::{IsTerminal as _, Write as _};
 use std::path::PathBuf;
@@ -47,6 +48,12 @@ struct Cli {
     /// Address to listen on (port 0 picks a free port; the bound address is printed).
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:50051")]
     listen: String,
+    /// If the database is damaged (a record that does not check, records or the graph lost, a
+    /// missing part), move it aside to `<db>.damaged-<unix seconds>`, keep every record that
+    /// still checks in a new one, say how many, and start. Without it a damaged database is
+    /// refused (exit 1).
+    #[arg(long)]
+    recover: bool,
     /// Do not build the graph at start (clients call BuildGraph).
     #[arg(long)]
     no_build: bool,
@@ -131,6 +138,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
 
     let scenario = cli.scenario.clone();
     let db = cli.db.clone();
+    let recover = cli.recover;
     let engine = tokio::task::spawn_blocking(move || -> anyhow::Result<Engine> {
         let ws = Workspace::load(&scenario)?;
         tracing::info!(
@@ -139,7 +147,15 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             signature = ws.signature(),
             "workspace loaded"
         );
-        let store = SledStore::open(&db)?;
+        let store = if recover {
+            let (store, recovery) = SledStore::open_recovering(&db)?;
+            if recovery.is_none() {
+                tracing::info!(db = %db.display(), "--recover: the database is not damaged");
+            }
+            store
+        } else {
+            SledStore::open(&db)?
+        };
         let store: Arc<dyn Store> = Arc::new(store);
         Ok(Engine::open(Arc::new(ws), store)?)
     })

@@ -236,6 +236,7 @@ pub fn engine_status(e: &EngineError) -> Status {
             // Another server holds the database: try again once it has stopped.
             StoreError::Locked { .. } => Status::unavailable(s.to_string()),
             StoreError::Backend { .. }
+            | StoreError::Damaged { .. }
             | StoreError::Corrupt { .. }
             | StoreError::Mismatch { .. } => Status::internal(s.to_string()),
         },

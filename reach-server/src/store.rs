@@ -28,7 +28,9 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, PoisonError};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
@@ -54,6 +56,20 @@ const HEADER_LEN: usize = 8;
 const KEY_LEN: usize = 48;
 /// Separator between the signature and the key bytes in a path's sled key.
 const SEPARATOR: u8 = b'/';
+
+/// Magic bytes of the manifest file.
+const MANIFEST_MAGIC: [u8; 4] = *b"RLMF";
+/// Name of the manifest file kept in the database directory, outside sled (see
+/// [`SledStore::open`]).
+pub const MANIFEST_FILE: &str = "rlgp-manifest";
+/// Name of the manifest file while it is being replaced.
+const MANIFEST_TMP: &str = "rlgp-manifest.tmp";
+/// sled's data file in the database directory.
+const SLED_DB_FILE: &str = "db";
+/// sled's configuration file in the database directory.
+const SLED_CONF_FILE: &str = "conf";
+/// sled's folder of large values (a graph snapshot lives there) in the database directory.
+const SLED_BLOBS_DIR: &str = "blobs";
 
 /// Name of the sled tree of paths.
 const PATHS_TREE: &str = "paths";
@@ -226,6 +242,21 @@ pub enum StoreError {
         what: String,
         /// What failed to check.
         message: String,
+    },
+    /// At open: the database exists but is damaged, empty or missing parts (a record that does
+    /// not check, fewer records than the last save left, a graph older than the last saved one,
+    /// a missing file). Nothing was changed; [`SledStore::open_recovering`] moves it aside and
+    /// keeps what can be read.
+    #[error(
+        "solution library at {path} is damaged: {problem}; nothing was changed: move the \
+         directory away, or start with --recover (SledStore::open_recovering) to move it aside \
+         and keep every record that still checks"
+    )]
+    Damaged {
+        /// The database directory.
+        path: String,
+        /// What is wrong, naming the file or record.
+        problem: String,
     },
     /// The stored graph belongs to another workspace signature or format version.
     #[error(
@@ -477,6 +508,11 @@ pub struct SledStore {
     paths: sled::Tree,
     /// Tree of graph records.
     graphs: sled::Tree,
+    /// Path records in the store (all signatures): checked at open, then one more per new key.
+    path_total: AtomicU64,
+    /// The manifest as last written, and each graph's latest record; the lock orders writes of
+    /// [`MANIFEST_FILE`].
+    manifest: Mutex<ManifestState>,
 }
 
 impl std::fmt::Debug for SledStore {
@@ -489,53 +525,141 @@ impl std::fmt::Debug for SledStore {
 }
 
 impl SledStore {
-    /// Opens (creating) the store in `dir`. Clear error if the dir is locked by another process
-    /// or is not a sled db.
+    /// Opens (creating) the store in `dir`: a missing or empty directory is a new, empty store.
+    /// An existing one is checked first (every record read once, and compared with the manifest
+    /// of the last save, [`MANIFEST_FILE`]) and refused as [`StoreError::Damaged`] when it is
+    /// damaged, empty or missing parts; a store written before the manifest existed is accepted
+    /// and given one. Clear errors if the dir is locked by another process or is a file.
+    ///
+    /// # Errors
+    /// [`StoreError::Damaged`], [`StoreError::Locked`], [`StoreError::Backend`].
     pub fn open(dir: &Path) -> Result<SledStore, StoreError> {
-        let backend = |message: String| StoreError::Backend {
+        let damaged = |problem: String| StoreError::Damaged {
             path: dir.display().to_string(),
-            message,
+            problem,
         };
         if dir.exists() && !dir.is_dir() {
-            return Err(backend(
-                "this is a file, not a database directory; pass a directory path (it is created \
-                 if missing)"
+            return Err(StoreError::Backend {
+                path: dir.display().to_string(),
+                message: "this is a file, not a database directory; pass a directory path (it \
+                          is created if missing)"
                     .to_owned(),
-            ));
+            });
         }
-        let db = sled::Config::new()
-            .path(dir)
-            .flush_every_ms(Some(SLED_FLUSH_EVERY_MS))
-            .open()
-            .map_err(|e| {
-                let message = describe_open_error(&e);
-                if is_lock_error(&e) {
-                    StoreError::Locked {
-                        path: dir.display().to_string(),
-                        message,
-                    }
-                } else {
-                    backend(message)
-                }
-            })?;
-        let paths = db
-            .open_tree(PATHS_TREE)
-            .map_err(|e| backend(format!("cannot open the {PATHS_TREE:?} tree: {e}")))?;
-        let graphs = db
-            .open_tree(GRAPHS_TREE)
-            .map_err(|e| backend(format!("cannot open the {GRAPHS_TREE:?} tree: {e}")))?;
+        let existing = survey(dir).map_err(damaged)?;
+        let manifest = if existing {
+            read_manifest(dir).map_err(damaged)?
+        } else {
+            None
+        };
+        let db = open_sled(dir, existing)?;
+        let (paths, graphs) = open_trees(dir, &db)?;
+        let t0 = Instant::now();
+        let found = check_records(dir, &paths, &graphs, manifest.as_ref(), existing);
+        // On refusal the handles are dropped here, releasing the lock.
+        let found = found.map_err(damaged)?;
         tracing::debug!(
             dir = %dir.display(),
-            paths = paths.len(),
-            graphs = graphs.len(),
+            paths = found.paths,
+            graphs = found.graphs.len(),
+            checked_ms = t0.elapsed().as_millis() as u64,
             "opened solution library"
         );
+        let fresh = Manifest {
+            paths: found.paths,
+            graphs: found
+                .graphs
+                .iter()
+                .map(|(sig, sum)| (sig.clone(), vec![*sum]))
+                .collect(),
+        };
+        if manifest.is_none() {
+            if existing {
+                tracing::info!(
+                    dir = %dir.display(),
+                    "the solution library has no manifest (written before manifests \
+                     existed): {} path records and {} graphs checked, writing one",
+                    found.paths,
+                    found.graphs.len()
+                );
+            }
+            // Everything counted is already on disk (it was read from it), or there is nothing.
+            write_manifest(dir, &fresh).map_err(|e| StoreError::Backend {
+                path: dir.display().to_string(),
+                message: format!("cannot write the manifest file {MANIFEST_FILE}: {e}"),
+            })?;
+        }
         Ok(SledStore {
             dir: dir.to_path_buf(),
             db,
             paths,
             graphs,
+            path_total: AtomicU64::new(found.paths),
+            manifest: Mutex::new(ManifestState {
+                written: manifest.unwrap_or_else(|| fresh.clone()),
+                latest: found.graphs,
+            }),
         })
+    }
+
+    /// [`SledStore::open`], but a damaged store is not refused: its directory is renamed to
+    /// `<dir>.damaged-<unix seconds>` (never deleted), a new store is made in `dir`, every record
+    /// of the damaged one that still checks (checksum, magic, key) is copied into it, and the
+    /// returned [`Recovery`] says what was kept and where the damaged store went.
+    ///
+    /// # Errors
+    /// As [`SledStore::open`] apart from [`StoreError::Damaged`]; [`StoreError::Backend`] when
+    /// the directory cannot be moved aside or the new store written.
+    pub fn open_recovering(dir: &Path) -> Result<(SledStore, Option<Recovery>), StoreError> {
+        let problem = match SledStore::open(dir) {
+            Ok(store) => return Ok((store, None)),
+            Err(StoreError::Damaged { problem, .. }) => problem,
+            Err(e) => return Err(e),
+        };
+        let backend = |message: String| StoreError::Backend {
+            path: dir.display().to_string(),
+            message,
+        };
+        let moved_to = aside_name(dir);
+        std::fs::rename(dir, &moved_to).map_err(|e| {
+            backend(format!(
+                "cannot move the damaged store aside to {}: {e}",
+                moved_to.display()
+            ))
+        })?;
+        let (kept, dropped, unreadable) = match salvage(&moved_to) {
+            Ok((kept, dropped)) => (kept, dropped, None),
+            Err(why) => (Vec::new(), 0, Some(why)),
+        };
+        let store = SledStore::open(dir)?;
+        let mut graphs_kept = 0;
+        for (tree, key, value) in &kept {
+            if *tree == GRAPHS_TREE {
+                let sig = String::from_utf8_lossy(key).into_owned();
+                store.save_graph_record(&sig, value.clone())?;
+                graphs_kept += 1;
+            } else {
+                if store
+                    .paths
+                    .insert(key.as_slice(), value.as_slice())
+                    .map_err(|e| store.backend("writing a kept path", e))?
+                    .is_none()
+                {
+                    let _before = store.path_total.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+        store.flush()?;
+        let recovery = Recovery {
+            problem,
+            moved_to,
+            paths_kept: kept.len() - graphs_kept,
+            graphs_kept,
+            dropped,
+            unreadable,
+        };
+        tracing::warn!("{recovery}");
+        Ok((store, Some(recovery)))
     }
 
     /// The database directory this store was opened in.
@@ -551,6 +675,36 @@ impl SledStore {
                 "{doing} failed: {e}; check disk space and permissions of the directory"
             ),
         }
+    }
+
+    /// Stores a framed graph record under `signature`. The manifest first lists the record as
+    /// acceptable (next to the durable one), durably, so a crash at any point leaves a graph
+    /// the manifest accepts; [`Store::flush`] then narrows it to this one.
+    fn save_graph_record(&self, signature: &str, record: Vec<u8>) -> Result<(), StoreError> {
+        let sum = record_sum(&record);
+        let mut state = lock(&self.manifest);
+        let accepted = state
+            .written
+            .graphs
+            .entry(signature.to_owned())
+            .or_default();
+        if !accepted.contains(&sum) {
+            accepted.push(sum);
+            let next = state.written.clone();
+            write_manifest(&self.dir, &next).map_err(|e| StoreError::Backend {
+                path: self.dir.display().to_string(),
+                message: format!(
+                    "cannot write the manifest file {MANIFEST_FILE}: {e}; check disk space and \
+                     permissions of the directory"
+                ),
+            })?;
+        }
+        let _previous = self
+            .graphs
+            .insert(signature.as_bytes(), record)
+            .map_err(|e| self.backend("writing the graph", e))?;
+        let _previous = state.latest.insert(signature.to_owned(), sum);
+        Ok(())
     }
 
     /// Writes raw bytes into a tree, bypassing encoding (tests corrupt records with it).
@@ -609,10 +763,13 @@ impl Store for SledStore {
         path: &StoredPath,
     ) -> Result<(), StoreError> {
         let record = encode_path(signature, key, path)?;
-        let _previous = self
+        let previous = self
             .paths
             .insert(path_db_key(signature, key), record)
             .map_err(|e| self.backend("writing a path", e))?;
+        if previous.is_none() {
+            let _before = self.path_total.fetch_add(1, Ordering::Relaxed);
+        }
         Ok(())
     }
 
@@ -642,11 +799,7 @@ impl Store for SledStore {
 
     fn save_graph(&self, signature: &str, bytes: &[u8]) -> Result<(), StoreError> {
         let record = encode_graph(signature, bytes)?;
-        let _previous = self
-            .graphs
-            .insert(signature.as_bytes(), record)
-            .map_err(|e| self.backend("writing the graph", e))?;
-        Ok(())
+        self.save_graph_record(signature, record)
     }
 
     fn load_graph(&self, signature: &str) -> Result<Option<Vec<u8>>, StoreError> {
@@ -672,12 +825,398 @@ impl Store for SledStore {
     }
 
     fn flush(&self) -> Result<(), StoreError> {
+        // Held across sled's flush, so that no graph save slips between it and the manifest.
+        let mut state = lock(&self.manifest);
+        // Counted before the flush: every record counted is durable once it returns.
+        let paths = self.path_total.load(Ordering::Relaxed);
         let _bytes = self
             .db
             .flush()
             .map_err(|e| self.backend("flushing to disk", e))?;
+        let next = Manifest {
+            paths,
+            graphs: state
+                .latest
+                .iter()
+                .map(|(sig, sum)| (sig.clone(), vec![*sum]))
+                .collect(),
+        };
+        if next != state.written {
+            write_manifest(&self.dir, &next).map_err(|e| StoreError::Backend {
+                path: self.dir.display().to_string(),
+                message: format!(
+                    "cannot write the manifest file {MANIFEST_FILE}: {e}; check disk space and \
+                     permissions of the directory"
+                ),
+            })?;
+            state.written = next;
+        }
         Ok(())
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Damage: the manifest, the checks at open, recovery
+
+/// What the last save left, kept in [`MANIFEST_FILE`] (a framed record like the others, written
+/// to a temporary file, synced and renamed over the old one): at least this many path records,
+/// and for each graph the checksums of the records that may be the current one.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+struct Manifest {
+    /// Path records (all signatures) durable at the last flush; the store holds at least these.
+    paths: u64,
+    /// Per signature, the trailing checksums of acceptable graph records: the durable one, and
+    /// while a save is on its way to disk also the new one.
+    graphs: BTreeMap<String, Vec<[u8; CHECKSUM_LEN]>>,
+}
+
+/// The manifest as written, and each graph's latest record (what the next flush will list).
+#[derive(Debug)]
+struct ManifestState {
+    /// As last written to [`MANIFEST_FILE`].
+    written: Manifest,
+    /// Trailing checksum of each signature's latest graph record.
+    latest: BTreeMap<String, [u8; CHECKSUM_LEN]>,
+}
+
+/// The records found at open.
+#[derive(Debug)]
+struct Found {
+    /// Path records (all signatures), each checked.
+    paths: u64,
+    /// Trailing checksum of each signature's graph record, each checked.
+    graphs: BTreeMap<String, [u8; CHECKSUM_LEN]>,
+}
+
+/// What [`SledStore::open_recovering`] did with a damaged store.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub struct Recovery {
+    /// What was wrong (as [`StoreError::Damaged`] said).
+    pub problem: String,
+    /// Where the damaged store now is.
+    pub moved_to: PathBuf,
+    /// Path records copied into the new store.
+    pub paths_kept: usize,
+    /// Graph records copied into the new store.
+    pub graphs_kept: usize,
+    /// Records read that did not check (left behind in the damaged store).
+    pub dropped: usize,
+    /// Why nothing could be read from the damaged store, if so.
+    pub unreadable: Option<String>,
+}
+
+impl std::fmt::Display for Recovery {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "recovered a damaged solution library ({}): moved it to {}; kept {} path records \
+             and {} graphs, dropped {} records that did not check",
+            self.problem,
+            self.moved_to.display(),
+            self.paths_kept,
+            self.graphs_kept,
+            self.dropped
+        )?;
+        if let Some(why) = &self.unreadable {
+            write!(f, " (nothing could be read: {why})")?;
+        }
+        Ok(())
+    }
+}
+
+/// The trailing checksum of a framed record (the whole record if it is shorter).
+fn record_sum(record: &[u8]) -> [u8; CHECKSUM_LEN] {
+    let mut out = [0_u8; CHECKSUM_LEN];
+    let tail = &record[record.len().saturating_sub(CHECKSUM_LEN)..];
+    out[..tail.len()].copy_from_slice(tail);
+    out
+}
+
+/// Whether `dir` holds a store already (`true`), or is new: missing or an empty directory.
+/// A directory with anything in it must hold sled's parts: an error names the one missing.
+fn survey(dir: &Path) -> Result<bool, String> {
+    let mut entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+        // Let sled report permissions and the like.
+        Err(_) => return Ok(true),
+    };
+    if entries.next().is_none() {
+        return Ok(false);
+    }
+    let db = dir.join(SLED_DB_FILE);
+    if !db.is_file() {
+        return Err(format!("its data file {} is missing", db.display()));
+    }
+    let conf = dir.join(SLED_CONF_FILE);
+    if !conf.is_file() {
+        return Err(format!(
+            "its configuration file {} is missing",
+            conf.display()
+        ));
+    }
+    let blobs = dir.join(SLED_BLOBS_DIR);
+    if !blobs.is_dir() {
+        return Err(format!(
+            "its folder {} is missing (large records such as the graph live there)",
+            blobs.display()
+        ));
+    }
+    Ok(true)
+}
+
+/// Reads [`MANIFEST_FILE`]: `None` if there is none.
+fn read_manifest(dir: &Path) -> Result<Option<Manifest>, String> {
+    let file = dir.join(MANIFEST_FILE);
+    let bytes = match std::fs::read(&file) {
+        Ok(bytes) => bytes,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => {
+            return Err(format!(
+                "cannot read the manifest file {}: {e}",
+                file.display()
+            ));
+        }
+    };
+    let bad = |why: String| format!("the manifest file {} does not check: {why}", file.display());
+    let (version, payload) = unframe(MANIFEST_MAGIC, &bytes).map_err(bad)?;
+    if version != FORMAT_VERSION {
+        return Err(bad(format!(
+            "format version {version}, this build reads format version {FORMAT_VERSION}"
+        )));
+    }
+    postcard::from_bytes(payload)
+        .map(Some)
+        .map_err(|e| bad(format!("payload does not decode: {e}")))
+}
+
+/// Replaces [`MANIFEST_FILE`] durably: a temporary file, synced, renamed, the directory synced.
+fn write_manifest(dir: &Path, manifest: &Manifest) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let payload = postcard::to_allocvec(manifest).map_err(std::io::Error::other)?;
+    let bytes = frame(MANIFEST_MAGIC, FORMAT_VERSION, &payload);
+    let tmp = dir.join(MANIFEST_TMP);
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(&bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, dir.join(MANIFEST_FILE))?;
+    std::fs::File::open(dir)?.sync_all()
+}
+
+/// Opens sled in `dir`. A file sled cannot read in a store that `existing` is damage.
+fn open_sled(dir: &Path, existing: bool) -> Result<sled::Db, StoreError> {
+    sled::Config::new()
+        .path(dir)
+        .flush_every_ms(Some(SLED_FLUSH_EVERY_MS))
+        .open()
+        .map_err(|e| {
+            let message = describe_open_error(&e);
+            let path = dir.display().to_string();
+            if is_lock_error(&e) {
+                StoreError::Locked { path, message }
+            } else if existing
+                && matches!(
+                    e,
+                    sled::Error::Corruption { .. } | sled::Error::Unsupported(_)
+                )
+            {
+                StoreError::Damaged {
+                    path,
+                    problem: format!(
+                        "sled cannot read its data file {}: {e}",
+                        dir.join(SLED_DB_FILE).display()
+                    ),
+                }
+            } else {
+                StoreError::Backend { path, message }
+            }
+        })
+}
+
+/// Opens the two trees of a store.
+fn open_trees(dir: &Path, db: &sled::Db) -> Result<(sled::Tree, sled::Tree), StoreError> {
+    let backend = |message: String| StoreError::Backend {
+        path: dir.display().to_string(),
+        message,
+    };
+    let paths = db
+        .open_tree(PATHS_TREE)
+        .map_err(|e| backend(format!("cannot open the {PATHS_TREE:?} tree: {e}")))?;
+    let graphs = db
+        .open_tree(GRAPHS_TREE)
+        .map_err(|e| backend(format!("cannot open the {GRAPHS_TREE:?} tree: {e}")))?;
+    Ok((paths, graphs))
+}
+
+/// The signature and key of a path record's sled key, if it has the right shape.
+fn split_path_key(full: &[u8]) -> Option<(String, PathKey)> {
+    let sep = full.len().checked_sub(KEY_LEN + 1)?;
+    if full[sep] != SEPARATOR {
+        return None;
+    }
+    let key = PathKey::from_bytes(&full[sep + 1..])?;
+    Some((String::from_utf8_lossy(&full[..sep]).into_owned(), key))
+}
+
+/// Reads every record once and compares with the manifest (`None`: there is none). The error
+/// names what is wrong and where.
+fn check_records(
+    dir: &Path,
+    paths: &sled::Tree,
+    graphs: &sled::Tree,
+    manifest: Option<&Manifest>,
+    existing: bool,
+) -> Result<Found, String> {
+    let data = dir.join(SLED_DB_FILE);
+    let data = data.display();
+    let mut found = Found {
+        paths: 0,
+        graphs: BTreeMap::new(),
+    };
+    for item in paths.iter() {
+        let (k, v) = item.map_err(|e| format!("reading the path records of {data} failed: {e}"))?;
+        let Some((sig, key)) = split_path_key(&k) else {
+            return Err(format!(
+                "{data} holds a path record whose key {} is not a signature and a sorted pair \
+                 of points",
+                hex::encode(&k)
+            ));
+        };
+        unframe(PATH_MAGIC, &v)
+            .map_err(|why| format!("{} in {data} does not check: {why}", path_what(&sig, &key)))?;
+        found.paths += 1;
+    }
+    for item in graphs.iter() {
+        let (k, v) =
+            item.map_err(|e| format!("reading the graph records of {data} failed: {e}"))?;
+        let Ok(sig) = String::from_utf8(k.to_vec()) else {
+            return Err(format!(
+                "{data} holds a graph record whose key {} is not a workspace signature",
+                hex::encode(&k)
+            ));
+        };
+        unframe(GRAPH_MAGIC, &v)
+            .map_err(|why| format!("{} in {data} does not check: {why}", graph_what(&sig)))?;
+        let sum = record_sum(&v);
+        if let Some(m) = manifest {
+            match m.graphs.get(&sig) {
+                Some(accepted) if accepted.contains(&sum) => {}
+                Some(accepted) => {
+                    return Err(format!(
+                        "the {} in {data} is not the one last saved (checksum {}, the manifest \
+                         lists {}): the graph was rolled back or replaced",
+                        graph_what(&sig),
+                        hex::encode(sum),
+                        accepted
+                            .iter()
+                            .map(hex::encode)
+                            .collect::<Vec<_>>()
+                            .join(" or ")
+                    ));
+                }
+                None => {
+                    return Err(format!(
+                        "{data} holds a {} that the manifest of the last save does not list",
+                        graph_what(&sig)
+                    ));
+                }
+            }
+        }
+        let _none = found.graphs.insert(sig, sum);
+    }
+    let Some(m) = manifest else {
+        if existing && found.paths == 0 && found.graphs.is_empty() {
+            return Err(format!(
+                "{data} holds no records and the manifest file {} is missing: the data file \
+                 was emptied or replaced, or this is not a solution library",
+                dir.join(MANIFEST_FILE).display()
+            ));
+        }
+        return Ok(found);
+    };
+    let mut problems: Vec<String> = m
+        .graphs
+        .keys()
+        .filter(|sig| !found.graphs.contains_key(*sig))
+        .map(|sig| {
+            format!(
+                "the {} is missing from {data} (the last save left one): the data file or the \
+                 {SLED_BLOBS_DIR}/ folder lost it",
+                graph_what(sig)
+            )
+        })
+        .collect();
+    if found.paths < m.paths {
+        problems.push(format!(
+            "{data} holds {} path records, the last save left at least {}: records were lost \
+             (the data file was truncated, replaced or damaged)",
+            found.paths, m.paths
+        ));
+    }
+    if problems.is_empty() {
+        Ok(found)
+    } else {
+        Err(problems.join("; and "))
+    }
+}
+
+/// `<dir>.damaged-<unix seconds>`, with `-2`, `-3` ... if that exists already.
+fn aside_name(dir: &Path) -> PathBuf {
+    let base: PathBuf = dir.components().collect();
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let mut n = 1;
+    loop {
+        let mut name = base.clone().into_os_string();
+        name.push(format!(".damaged-{secs}"));
+        if n > 1 {
+            name.push(format!("-{n}"));
+        }
+        let candidate = PathBuf::from(name);
+        if !candidate.exists() {
+            return candidate;
+        }
+        n += 1;
+    }
+}
+
+/// A record kept by [`salvage`]: its tree, its sled key and its value.
+type Kept = (&'static str, Vec<u8>, Vec<u8>);
+
+/// Every record of the store in `dir` that checks (key shape, magic, checksum), and how many did
+/// not; `Err` when sled cannot open it at all.
+fn salvage(dir: &Path) -> Result<(Vec<Kept>, usize), String> {
+    let db = sled::Config::new()
+        .path(dir)
+        .open()
+        .map_err(|e| e.to_string())?;
+    let mut kept = Vec::new();
+    let mut dropped = 0;
+    for (name, magic) in [(PATHS_TREE, PATH_MAGIC), (GRAPHS_TREE, GRAPH_MAGIC)] {
+        let tree = db.open_tree(name).map_err(|e| e.to_string())?;
+        for item in tree.iter() {
+            // A read that fails ends this tree: what follows cannot be reached.
+            let Ok((k, v)) = item else {
+                dropped += 1;
+                break;
+            };
+            let key_ok = if name == PATHS_TREE {
+                split_path_key(&k).is_some()
+            } else {
+                std::str::from_utf8(&k).is_ok()
+            };
+            if key_ok && unframe(magic, &v).is_ok() {
+                kept.push((name, k.to_vec(), v.to_vec()));
+            } else {
+                dropped += 1;
+            }
+        }
+    }
+    Ok((kept, dropped))
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1063,45 +1602,59 @@ mod tests {
     }
 
     #[test]
-    fn sled_garbage_written_by_raw_sled_is_corrupt() {
+    fn sled_garbage_written_by_raw_sled_is_refused_at_open_then_recovered() {
         let dir = tempfile::tempdir().unwrap();
         let db = dir.path().join("db");
         let key = sample_key();
+        let (k2, _) = PathKey::new(&p(1.0, 1.0, 1.0), &p(2.0, 2.0, 2.0));
         {
             let store = SledStore::open(&db).unwrap();
             store.put_path(SIG_A, &key, &sample_path(3)).unwrap();
+            store.put_path(SIG_A, &k2, &sample_path(4)).unwrap();
             store.save_graph(SIG_A, b"snapshot").unwrap();
             store.flush().unwrap();
         }
         {
-            // Scribble over the records with plain sled.
+            // Scribble over one path record with plain sled.
             let raw = sled::Config::new().path(&db).open().unwrap();
             let paths = raw.open_tree(PATHS_TREE).unwrap();
-            let graphs = raw.open_tree(GRAPHS_TREE).unwrap();
             paths
                 .insert(path_db_key(SIG_A, &key), &b"not a record at all"[..])
                 .unwrap();
-            graphs.insert(SIG_A.as_bytes(), &[0xff_u8; 3][..]).unwrap();
             raw.flush().unwrap();
         }
-        let store = SledStore::open(&db).unwrap();
-        let e = store.get_path(SIG_A, &key).unwrap_err();
-        match &e {
-            StoreError::Corrupt { what, .. } => {
-                assert!(what.contains(&hex::encode(key.to_bytes())), "{what}");
+        match SledStore::open(&db).unwrap_err() {
+            StoreError::Damaged { path, problem } => {
+                assert_eq!(path, db.display().to_string());
+                assert!(problem.contains(&hex::encode(key.to_bytes())), "{problem}");
+                assert!(problem.contains("does not check"), "{problem}");
             }
-            other => panic!("expected Corrupt, got {other:?}"),
+            other => panic!("expected Damaged, got {other:?}"),
         }
+        // Refused again: nothing was moved.
         assert!(matches!(
-            store.paths(SIG_A),
-            Err(StoreError::Corrupt { .. })
+            SledStore::open(&db),
+            Err(StoreError::Damaged { .. })
         ));
-        // Counting does not decode, so it still works.
+        let (store, recovery) = SledStore::open_recovering(&db).unwrap();
+        let recovery = recovery.unwrap();
+        assert_eq!(
+            (recovery.paths_kept, recovery.graphs_kept, recovery.dropped),
+            (1, 1, 1),
+            "{recovery}"
+        );
+        assert!(recovery.moved_to.join(SLED_DB_FILE).is_file());
+        assert_eq!(store.get_path(SIG_A, &k2).unwrap(), Some(sample_path(4)));
+        assert_eq!(store.get_path(SIG_A, &key).unwrap(), None);
+        assert_eq!(
+            store.load_graph(SIG_A).unwrap().as_deref(),
+            Some(&b"snapshot"[..])
+        );
+        drop(store);
+        // The recovered store is healthy.
+        let (store, again) = SledStore::open_recovering(&db).unwrap();
+        assert!(again.is_none());
         assert_eq!(store.path_count(SIG_A).unwrap(), 1);
-        assert!(matches!(
-            store.load_graph(SIG_A),
-            Err(StoreError::Corrupt { .. })
-        ));
     }
 
     #[test]
@@ -1188,7 +1741,7 @@ mod tests {
     }
 
     #[test]
-    fn sled_open_on_a_file_or_garbage_is_backend_error() {
+    fn sled_open_on_a_file_is_backend_error_and_on_garbage_damaged() {
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join("plain-file");
         std::fs::write(&file, b"hello").unwrap();
@@ -1198,18 +1751,18 @@ mod tests {
         ));
 
         let junk = dir.path().join("junk");
-        std::fs::create_dir(&junk).unwrap();
+        std::fs::create_dir_all(junk.join(SLED_BLOBS_DIR)).unwrap();
         std::fs::write(junk.join("conf"), vec![0x5a_u8; 64]).unwrap();
         std::fs::write(junk.join("db"), vec![0xa5_u8; 4096]).unwrap();
         match SledStore::open(&junk) {
-            Err(StoreError::Backend { path, message }) => {
+            Err(StoreError::Damaged { path, problem }) => {
                 assert_eq!(path, junk.display().to_string());
                 assert!(
-                    message.contains("not a readable sled database"),
-                    "{message}"
+                    problem.contains("sled cannot read its data file"),
+                    "{problem}"
                 );
             }
-            other => panic!("expected Backend, got {other:?}"),
+            other => panic!("expected Damaged, got {other:?}"),
         }
     }
 
