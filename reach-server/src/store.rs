@@ -245,12 +245,12 @@ pub enum StoreError {
     },
     /// At open: the database exists but is damaged, empty or missing parts (a record that does
     /// not check, fewer records than the last save left, a graph older than the last saved one,
-    /// a missing file). Nothing was changed; [`SledStore::open_recovering`] moves it aside and
+    /// a missing file). It is left in place; [`SledStore::open_recovering`] moves it aside and
     /// keeps what can be read.
     #[error(
-        "solution library at {path} is damaged: {problem}; nothing was changed: move the \
-         directory away, or start with --recover (SledStore::open_recovering) to move it aside \
-         and keep every record that still checks"
+        "solution library at {path} is damaged: {problem}; it was left in place: move it away, \
+         or start reach-server with --recover (SledStore::open_recovering), which moves it \
+         aside and keeps every record that still checks"
     )]
     Damaged {
         /// The database directory.
@@ -631,11 +631,22 @@ impl SledStore {
             Ok((kept, dropped)) => (kept, dropped, None),
             Err(why) => (Vec::new(), 0, Some(why)),
         };
+        // The moved store's manifest, if it still reads, tells an older graph from the last one.
+        let last_saved = read_manifest(&moved_to).ok().flatten();
         let store = SledStore::open(dir)?;
         let mut graphs_kept = 0;
+        let mut older_graphs = 0;
         for (tree, key, value) in &kept {
             if *tree == GRAPHS_TREE {
                 let sig = String::from_utf8_lossy(key).into_owned();
+                if let Some(m) = &last_saved
+                    && !m
+                        .graphs
+                        .get(&sig)
+                        .is_some_and(|accepted| accepted.contains(&record_sum(value)))
+                {
+                    older_graphs += 1;
+                }
                 store.save_graph_record(&sig, value.clone())?;
                 graphs_kept += 1;
             } else {
@@ -655,6 +666,7 @@ impl SledStore {
             moved_to,
             paths_kept: kept.len() - graphs_kept,
             graphs_kept,
+            older_graphs,
             dropped,
             unreadable,
         };
@@ -900,6 +912,8 @@ pub struct Recovery {
     pub paths_kept: usize,
     /// Graph records copied into the new store.
     pub graphs_kept: usize,
+    /// Of those, graphs that are not the last one saved (older ones sled fell back to).
+    pub older_graphs: usize,
     /// Records read that did not check (left behind in the damaged store).
     pub dropped: usize,
     /// Why nothing could be read from the damaged store, if so.
@@ -911,13 +925,20 @@ impl std::fmt::Display for Recovery {
         write!(
             f,
             "recovered a damaged solution library ({}): moved it to {}; kept {} path records \
-             and {} graphs, dropped {} records that did not check",
+             and {} graphs",
             self.problem,
             self.moved_to.display(),
             self.paths_kept,
             self.graphs_kept,
-            self.dropped
         )?;
+        if self.older_graphs > 0 {
+            write!(
+                f,
+                " ({} of them older than the last one saved)",
+                self.older_graphs
+            )?;
+        }
+        write!(f, ", dropped {} records that did not check", self.dropped)?;
         if let Some(why) = &self.unreadable {
             write!(f, " (nothing could be read: {why})")?;
         }

@@ -203,8 +203,77 @@ fn a_flipped_byte_in_the_data_file_is_refused_then_recovered() {
             || problem.contains("rolled back"),
         "{problem}"
     );
-    let (paths, _graphs) = recover(&db);
-    assert!(paths < N_PATHS, "{paths}");
+    let (store, recovery) = SledStore::open_recovering(&db).unwrap();
+    let recovery = recovery.unwrap();
+    eprintln!("{recovery}");
+    assert!(recovery.paths_kept < N_PATHS, "{recovery}");
+    assert_eq!(store.path_count(SIG).unwrap(), recovery.paths_kept);
+    // A graph kept that is not the last saved one is said to be older.
+    if let Some(g) = store.load_graph(SIG).unwrap() {
+        assert_eq!(recovery.graphs_kept, 1);
+        let older = usize::from(g != graph(2, GRAPH_LEN));
+        assert_eq!(recovery.older_graphs, older, "{recovery}");
+        if older == 1 {
+            assert!(
+                recovery
+                    .to_string()
+                    .contains("older than the last one saved")
+            );
+        }
+    }
+}
+
+#[test]
+fn a_flipped_byte_anywhere_never_opens_a_store_with_less() {
+    // Byte flips spread over the whole data file: each is refused, or (a byte sled never reads
+    // again, such as the unused tail of a segment) the store opens with every record.
+    let dir = tempfile::tempdir().unwrap();
+    let pristine = dir.path().join("pristine");
+    populate(&pristine);
+    let original = std::fs::read(data_file(&pristine)).unwrap();
+    let spots = 16;
+    let mut refused_count = 0;
+    for n in 0..spots {
+        let db = dir.path().join(format!("db-{n}"));
+        std::fs::create_dir_all(db.join("blobs")).unwrap();
+        for entry in std::fs::read_dir(&pristine).unwrap() {
+            let entry = entry.unwrap();
+            if entry.file_type().unwrap().is_file() {
+                std::fs::copy(entry.path(), db.join(entry.file_name())).unwrap();
+            }
+        }
+        for entry in std::fs::read_dir(pristine.join("blobs")).unwrap() {
+            let entry = entry.unwrap();
+            std::fs::copy(entry.path(), db.join("blobs").join(entry.file_name())).unwrap();
+        }
+        let mut bytes = original.clone();
+        let at = (bytes.len() - 1) * n / (spots - 1);
+        bytes[at] ^= 0x10;
+        std::fs::write(data_file(&db), &bytes).unwrap();
+        match SledStore::open(&db) {
+            Err(StoreError::Damaged { problem, .. }) => {
+                assert!(problem.contains(&db.display().to_string()), "{problem}");
+                refused_count += 1;
+            }
+            Err(other) => panic!("offset {at}: expected Damaged, got {other:?}"),
+            Ok(store) => {
+                assert_eq!(store.path_count(SIG).unwrap(), N_PATHS, "offset {at}");
+                assert_eq!(
+                    store.load_graph(SIG).unwrap(),
+                    Some(graph(2, GRAPH_LEN)),
+                    "offset {at}"
+                );
+                for i in 0..N_PATHS {
+                    assert_eq!(store.get_path(SIG, &key(i)).unwrap(), Some(path(i)));
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{refused_count} of {spots} flips over {} bytes refused, the rest harmless",
+        original.len()
+    );
+    assert!(refused_count > 0);
 }
 
 #[test]
