@@ -25,6 +25,16 @@
 //! `"graphs"`, keyed by the signature. Each insert is atomic, so after a crash (even `kill -9`)
 //! only whole records exist; [`Store::flush`] makes writes durable, and sled also flushes by itself
 //! every [`SLED_FLUSH_EVERY_MS`] milliseconds.
+//!
+//! # Damage
+//!
+//! sled opens a damaged file without an error and hands back an older state (it reads its log
+//! up to the first entry that does not check). So beside sled's files the directory holds a
+//! manifest, [`MANIFEST_FILE`]: a lower bound on the path records and the checksums of the
+//! graph records that may be current, replaced durably after each flush and before each graph
+//! save. [`SledStore::open`] reads every record once and compares with it; a store that does
+//! not match, or misses one of sled's parts, is [`StoreError::Damaged`], and
+//! [`SledStore::open_recovering`] moves it aside and keeps what still checks.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -603,9 +613,10 @@ impl SledStore {
     }
 
     /// [`SledStore::open`], but a damaged store is not refused: its directory is renamed to
-    /// `<dir>.damaged-<unix seconds>` (never deleted), a new store is made in `dir`, every record
-    /// of the damaged one that still checks (checksum, magic, key) is copied into it, and the
-    /// returned [`Recovery`] says what was kept and where the damaged store went.
+    /// `<dir>.damaged-<unix seconds>` (never deleted) and replaced by a new store, built beside it
+    /// in `<dir>.recovering-<unix seconds>`, holding every record of the damaged one that still
+    /// checks (checksum, magic, key); the returned [`Recovery`] says what was kept and where the
+    /// damaged store went.
     ///
     /// # Errors
     /// As [`SledStore::open`] apart from [`StoreError::Damaged`]; [`StoreError::Backend`] when
@@ -620,37 +631,34 @@ impl SledStore {
             path: dir.display().to_string(),
             message,
         };
-        let moved_to = aside_name(dir);
-        std::fs::rename(dir, &moved_to).map_err(|e| {
-            backend(format!(
-                "cannot move the damaged store aside to {}: {e}",
-                moved_to.display()
-            ))
-        })?;
-        let (kept, dropped, unreadable) = match salvage(&moved_to) {
+        // The new store is filled beside the damaged one and put in its place by two renames,
+        // so that a crash during recovery leaves the damaged store where it was.
+        let moved_to = aside_name(dir, "damaged");
+        let building = aside_name(dir, "recovering");
+        let (kept, dropped, unreadable) = match salvage(dir) {
             Ok((kept, dropped)) => (kept, dropped, None),
             Err(why) => (Vec::new(), 0, Some(why)),
         };
-        // The moved store's manifest, if it still reads, tells an older graph from the last one.
-        let last_saved = read_manifest(&moved_to).ok().flatten();
-        let store = SledStore::open(dir)?;
+        // The damaged store's manifest, if it still reads, tells an older graph from the last.
+        let last_saved = read_manifest(dir).ok().flatten();
         let mut graphs_kept = 0;
         let mut older_graphs = 0;
-        for (tree, key, value) in &kept {
-            if *tree == GRAPHS_TREE {
-                let sig = String::from_utf8_lossy(key).into_owned();
-                if let Some(m) = &last_saved
-                    && !m
-                        .graphs
-                        .get(&sig)
-                        .is_some_and(|accepted| accepted.contains(&record_sum(value)))
-                {
-                    older_graphs += 1;
-                }
-                store.save_graph_record(&sig, value.clone())?;
-                graphs_kept += 1;
-            } else {
-                if store
+        {
+            let store = SledStore::open(&building)?;
+            for (tree, key, value) in &kept {
+                if *tree == GRAPHS_TREE {
+                    let sig = String::from_utf8_lossy(key).into_owned();
+                    if let Some(m) = &last_saved
+                        && !m
+                            .graphs
+                            .get(&sig)
+                            .is_some_and(|accepted| accepted.contains(&record_sum(value)))
+                    {
+                        older_graphs += 1;
+                    }
+                    store.save_graph_record(&sig, value.clone())?;
+                    graphs_kept += 1;
+                } else if store
                     .paths
                     .insert(key.as_slice(), value.as_slice())
                     .map_err(|e| store.backend("writing a kept path", e))?
@@ -659,8 +667,22 @@ impl SledStore {
                     let _before = store.path_total.fetch_add(1, Ordering::Relaxed);
                 }
             }
+            store.flush()?;
         }
-        store.flush()?;
+        std::fs::rename(dir, &moved_to).map_err(|e| {
+            backend(format!(
+                "cannot move the damaged store aside to {}: {e} (what could be kept is in {})",
+                moved_to.display(),
+                building.display()
+            ))
+        })?;
+        std::fs::rename(&building, dir).map_err(|e| {
+            backend(format!(
+                "cannot move the recovered store from {} into place: {e}",
+                building.display()
+            ))
+        })?;
+        let store = SledStore::open(dir)?;
         let recovery = Recovery {
             problem,
             moved_to,
@@ -1184,8 +1206,8 @@ fn check_records(
     }
 }
 
-/// `<dir>.damaged-<unix seconds>`, with `-2`, `-3` ... if that exists already.
-fn aside_name(dir: &Path) -> PathBuf {
+/// `<dir>.<what>-<unix seconds>`, with `-2`, `-3` ... if that exists already.
+fn aside_name(dir: &Path, what: &str) -> PathBuf {
     let base: PathBuf = dir.components().collect();
     let secs = SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -1193,7 +1215,7 @@ fn aside_name(dir: &Path) -> PathBuf {
     let mut n = 1;
     loop {
         let mut name = base.clone().into_os_string();
-        name.push(format!(".damaged-{secs}"));
+        name.push(format!(".{what}-{secs}"));
         if n > 1 {
             name.push(format!("-{n}"));
         }

@@ -105,6 +105,16 @@ fn recover(db: &Path) -> (usize, usize) {
     assert!(recovery.moved_to.is_dir(), "{text}");
     let name = recovery.moved_to.file_name().unwrap().to_string_lossy();
     assert!(name.starts_with("db.damaged-"), "{name}");
+    let parent = db.parent().unwrap();
+    let building: Vec<_> = std::fs::read_dir(parent)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("recovering"))
+        .collect();
+    assert!(
+        building.is_empty(),
+        "the new store was moved into place: {building:?}"
+    );
     assert_eq!(store.path_count(SIG).unwrap(), recovery.paths_kept);
     for (k, p) in store.paths(SIG).unwrap() {
         let i = (k.a[0] as f64 / 10.0).round() as usize;
