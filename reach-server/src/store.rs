@@ -560,6 +560,17 @@ impl SledStore {
         let manifest = if existing {
             read_manifest(dir).map_err(damaged)?
         } else {
+            // The manifest of a new store comes before sled's files, so that a store stopped
+            // at any point of its creation is never taken for an emptied one.
+            std::fs::create_dir_all(dir)
+                .and_then(|()| write_manifest(dir, &Manifest::default()))
+                .map_err(|e| StoreError::Backend {
+                    path: dir.display().to_string(),
+                    message: format!(
+                        "cannot create the database directory and its manifest file \
+                         {MANIFEST_FILE}: {e}; check permissions of the parent directory"
+                    ),
+                })?;
             None
         };
         let db = open_sled(dir, existing)?;
@@ -583,17 +594,15 @@ impl SledStore {
                 .map(|(sig, sum)| (sig.clone(), vec![*sum]))
                 .collect(),
         };
-        if manifest.is_none() {
-            if existing {
-                tracing::info!(
-                    dir = %dir.display(),
-                    "the solution library has no manifest (written before manifests \
-                     existed): {} path records and {} graphs checked, writing one",
-                    found.paths,
-                    found.graphs.len()
-                );
-            }
-            // Everything counted is already on disk (it was read from it), or there is nothing.
+        if manifest.is_none() && existing {
+            tracing::info!(
+                dir = %dir.display(),
+                "the solution library has no manifest (written before manifests existed): {} \
+                 path records and {} graphs checked, writing one",
+                found.paths,
+                found.graphs.len()
+            );
+            // Everything counted is already on disk: it was read from it.
             write_manifest(dir, &fresh).map_err(|e| StoreError::Backend {
                 path: dir.display().to_string(),
                 message: format!("cannot write the manifest file {MANIFEST_FILE}: {e}"),
@@ -985,8 +994,15 @@ fn survey(dir: &Path) -> Result<bool, String> {
         // Let sled report permissions and the like.
         Err(_) => return Ok(true),
     };
-    if entries.next().is_none() {
-        return Ok(false);
+    let only_manifest = entries
+        .all(|e| e.is_ok_and(|e| e.file_name() == MANIFEST_FILE || e.file_name() == MANIFEST_TMP));
+    if only_manifest {
+        // Empty, or a new store stopped between its manifest and sled's first files.
+        match read_manifest(dir)? {
+            None => return Ok(false),
+            Some(m) if m == Manifest::default() => return Ok(false),
+            Some(_) => {}
+        }
     }
     let db = dir.join(SLED_DB_FILE);
     if !db.is_file() {

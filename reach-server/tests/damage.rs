@@ -164,6 +164,24 @@ fn a_new_or_empty_directory_starts_fresh() {
     // Reopened, the fresh (empty) store is not taken for an emptied one.
     let _store = SledStore::open(&new).unwrap();
 
+    // A new store stopped after its manifest, before sled's first files: still new.
+    let stopped = dir.path().join("stopped");
+    std::fs::create_dir(&stopped).unwrap();
+    std::fs::copy(new.join(MANIFEST_FILE), stopped.join(MANIFEST_FILE)).unwrap();
+    let store = SledStore::open(&stopped).unwrap();
+    assert_eq!(store.path_count(SIG).unwrap(), 0);
+    drop(store);
+    // But a manifest that lists records, alone: the data file is missing.
+    let lone = dir.path().join("lone");
+    populate(&lone);
+    let lone_manifest = dir.path().join("lone-manifest");
+    std::fs::copy(lone.join(MANIFEST_FILE), &lone_manifest).unwrap();
+    std::fs::remove_dir_all(&lone).unwrap();
+    std::fs::create_dir(&lone).unwrap();
+    std::fs::copy(&lone_manifest, lone.join(MANIFEST_FILE)).unwrap();
+    let problem = refused(&lone);
+    assert!(problem.contains("data file"), "{problem}");
+
     let empty = dir.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     let store = SledStore::open(&empty).unwrap();
@@ -188,6 +206,18 @@ fn a_store_without_a_manifest_is_accepted_and_given_one() {
         problem.contains("the last save left at least 300") || problem.contains("sled cannot"),
         "{problem}"
     );
+}
+
+#[test]
+fn an_existing_store_with_neither_records_nor_a_manifest_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("db");
+    drop(SledStore::open(&db).unwrap());
+    std::fs::remove_file(db.join(MANIFEST_FILE)).unwrap();
+    let problem = refused(&db);
+    assert!(problem.contains("holds no records"), "{problem}");
+    assert!(problem.contains(MANIFEST_FILE), "{problem}");
+    assert_eq!(recover(&db), (0, 0));
 }
 
 #[test]
