@@ -603,10 +603,7 @@ impl SledStore {
                 found.graphs.len()
             );
             // Everything counted is already on disk: it was read from it.
-            write_manifest(dir, &fresh).map_err(|e| StoreError::Backend {
-                path: dir.display().to_string(),
-                message: format!("cannot write the manifest file {MANIFEST_FILE}: {e}"),
-            })?;
+            save_manifest(dir, &fresh)?;
         }
         Ok(SledStore {
             dir: dir.to_path_buf(),
@@ -734,13 +731,7 @@ impl SledStore {
         if !accepted.contains(&sum) {
             accepted.push(sum);
             let next = state.written.clone();
-            write_manifest(&self.dir, &next).map_err(|e| StoreError::Backend {
-                path: self.dir.display().to_string(),
-                message: format!(
-                    "cannot write the manifest file {MANIFEST_FILE}: {e}; check disk space and \
-                     permissions of the directory"
-                ),
-            })?;
+            save_manifest(&self.dir, &next)?;
         }
         let _previous = self
             .graphs
@@ -885,13 +876,7 @@ impl Store for SledStore {
                 .collect(),
         };
         if next != state.written {
-            write_manifest(&self.dir, &next).map_err(|e| StoreError::Backend {
-                path: self.dir.display().to_string(),
-                message: format!(
-                    "cannot write the manifest file {MANIFEST_FILE}: {e}; check disk space and \
-                     permissions of the directory"
-                ),
-            })?;
+            save_manifest(&self.dir, &next)?;
             state.written = next;
         }
         Ok(())
@@ -1048,6 +1033,17 @@ fn read_manifest(dir: &Path) -> Result<Option<Manifest>, String> {
     postcard::from_bytes(payload)
         .map(Some)
         .map_err(|e| bad(format!("payload does not decode: {e}")))
+}
+
+/// [`write_manifest`], its failure as the store's error.
+fn save_manifest(dir: &Path, manifest: &Manifest) -> Result<(), StoreError> {
+    write_manifest(dir, manifest).map_err(|e| StoreError::Backend {
+        path: dir.display().to_string(),
+        message: format!(
+            "cannot write the manifest file {MANIFEST_FILE}: {e}; check disk space and \
+             permissions of the directory"
+        ),
+    })
 }
 
 /// Replaces [`MANIFEST_FILE`] durably: a temporary file, synced, renamed, the directory synced.

@@ -12,7 +12,7 @@ mod common;
 
 use std::io::Read as _;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 use reach_server::store::{MANIFEST_FILE, PathKey, SledStore, Store, StoreError, StoredPath};
@@ -425,15 +425,7 @@ fn scenario(dir: &Path) -> PathBuf {
 /// Runs the binary until it exits (bounded): its exit code and stderr.
 fn run_to_exit(scenario: &Path, db: &Path, extra: &[&str]) -> (Option<i32>, String) {
     let err_file = db.with_extension("stderr");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_reach-server"))
-        .arg("--scenario")
-        .arg(scenario)
-        .arg("--db")
-        .arg(db)
-        .args(["--listen", "127.0.0.1:0"])
-        .args(extra)
-        .env("RUST_LOG", "info")
-        .stdin(Stdio::null())
+    let mut child = common::server_command(scenario, db, extra, "info")
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(&err_file).unwrap())
         .spawn()

@@ -23,6 +23,21 @@ pub(crate) const CHILD_TIMEOUT: Duration = Duration::from_secs(60);
 /// Log filter of the child when the test does not choose one.
 pub(crate) const DEFAULT_LOG: &str = "info,reach_server=debug";
 
+/// The reach-server binary for `scenario` and `db` on 127.0.0.1:0 with `extra` flags and
+/// `RUST_LOG=log`, stdin closed; the caller sets stdout and stderr.
+pub(crate) fn server_command(scenario: &Path, db: &Path, extra: &[&str], log: &str) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_reach-server"));
+    c.arg("--scenario")
+        .arg(scenario)
+        .arg("--db")
+        .arg(db)
+        .args(["--listen", "127.0.0.1:0"])
+        .args(extra)
+        .env("RUST_LOG", log)
+        .stdin(Stdio::null());
+    c
+}
+
 /// The child process, killed on drop (also when an assertion fails).
 #[derive(Debug)]
 pub(crate) struct Server {
@@ -62,15 +77,7 @@ impl Server {
         log: &str,
         stderr: Stdio,
     ) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_reach-server"))
-            .arg("--scenario")
-            .arg(scenario)
-            .arg("--db")
-            .arg(db)
-            .args(["--listen", "127.0.0.1:0"])
-            .args(extra)
-            .env("RUST_LOG", log)
-            .stdin(Stdio::null())
+        let mut child = server_command(scenario, db, extra, log)
             .stdout(Stdio::piped())
             .stderr(stderr)
             .spawn()
