@@ -1061,34 +1061,48 @@ fn write_manifest(dir: &Path, manifest: &Manifest) -> std::io::Result<()> {
     std::fs::File::open(dir)?.sync_all()
 }
 
-/// Opens sled in `dir`. A file sled cannot read in a store that `existing` is damage.
+/// How long [`open_sled`] waits for a lock that a store just dropped in this process may still
+/// hold: sled's background threads release the file a few milliseconds after the last handle.
+const LOCK_WAIT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Opens sled in `dir`. A file sled cannot read in a store that `existing` is damage. A held
+/// lock is retried for [`LOCK_WAIT`] before it is reported as [`StoreError::Locked`].
 fn open_sled(dir: &Path, existing: bool) -> Result<sled::Db, StoreError> {
-    sled::Config::new()
-        .path(dir)
-        .flush_every_ms(Some(SLED_FLUSH_EVERY_MS))
-        .open()
-        .map_err(|e| {
-            let message = describe_open_error(&e);
-            let path = dir.display().to_string();
-            if is_lock_error(&e) {
-                StoreError::Locked { path, message }
-            } else if existing
-                && matches!(
-                    e,
-                    sled::Error::Corruption { .. } | sled::Error::Unsupported(_)
-                )
-            {
-                StoreError::Damaged {
-                    path,
-                    problem: format!(
-                        "sled cannot read its data file {}: {e}",
-                        dir.join(SLED_DB_FILE).display()
-                    ),
-                }
-            } else {
-                StoreError::Backend { path, message }
+    let started = std::time::Instant::now();
+    let opened = loop {
+        let attempt = sled::Config::new()
+            .path(dir)
+            .flush_every_ms(Some(SLED_FLUSH_EVERY_MS))
+            .open();
+        match attempt {
+            Err(e) if is_lock_error(&e) && started.elapsed() < LOCK_WAIT => {
+                std::thread::sleep(std::time::Duration::from_millis(25));
             }
-        })
+            other => break other,
+        }
+    };
+    opened.map_err(|e| {
+        let message = describe_open_error(&e);
+        let path = dir.display().to_string();
+        if is_lock_error(&e) {
+            StoreError::Locked { path, message }
+        } else if existing
+            && matches!(
+                e,
+                sled::Error::Corruption { .. } | sled::Error::Unsupported(_)
+            )
+        {
+            StoreError::Damaged {
+                path,
+                problem: format!(
+                    "sled cannot read its data file {}: {e}",
+                    dir.join(SLED_DB_FILE).display()
+                ),
+            }
+        } else {
+            StoreError::Backend { path, message }
+        }
+    })
 }
 
 /// Opens the two trees of a store.
