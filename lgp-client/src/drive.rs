@@ -19,7 +19,6 @@ use std::collections::BinaryHeap;
 
 use robots::{CollisionWorld, FkState, RobotModel};
 
-use crate::svg;
 
 /// Edge of a grid cell, metres.
 pub const CELL_M: f64 = 0.05;
@@ -123,7 +122,7 @@ impl DriveMap {
             if reach <= 0.0 {
                 continue;
             }
-            let outline = svg::footprint_polygon(&b.shape, &b.world_from_body);
+            let outline = robots::footprint::footprint_polygon(&b.shape, &b.world_from_body);
             map.block_near(&outline, reach);
         }
         map

@@ -8,7 +8,8 @@
 //! - a collision model made of parry3d shapes, checked against itself and a static world
 //!   ([`collision`]),
 //! - scenes: the static world, movable objects and randomisation regions ([`scene`]),
-//! - inverse kinematics per the paper's Eq. 2 ([`ik`]).
+//! - inverse kinematics per the paper's Eq. 2 ([`ik`]),
+//! - xy footprints of shapes for top-down pictures and base sweeps ([`footprint`]).
 //!
 //! # Configuration
 //! The planning configuration is `q = [base_x, base_y, base_yaw, chain joints...]`: a holonomic
@@ -30,6 +31,7 @@ pub const BASE_JOINT_NAMES: [&str; BASE_DOF] = ["base_x", "base_y", "base_yaw"];
 
 pub mod collision;
 pub mod error;
+pub mod footprint;
 pub mod geometry;
 pub mod ik;
 pub mod kinematics;
