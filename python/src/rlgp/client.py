@@ -40,7 +40,7 @@ MAX_HEURISTIC_PAIRS = 100_000
 #: A point: any sequence of three numbers (tuple, list, numpy array), metres, world frame.
 PointLike = Union[tuple[float, float, float], list[float], np.ndarray]
 
-# The server refuses requests over 16 MiB and answers up to 64 MiB (reach-server/src/service.rs).
+# The server refuses requests over 16 MiB and answers up to 64 MiB (reach-server/server/src/service.rs).
 _MAX_SEND = 16 * 1024 * 1024
 _MAX_RECEIVE = 64 * 1024 * 1024 + 1024 * 1024
 

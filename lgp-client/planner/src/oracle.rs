@@ -1,0 +1,356 @@
+//! The planner's view of the reachability graph: heuristic costs between end-effector positions
+//! (level 1) and waypoint paths (level 3), behind one trait with two adapters.
+//!
+//! - [`InProcess`]: the reach-server engine (graph + solution library) inside the planner; the
+//!   default, no socket.
+//! - [`Grpc`]: a running `reach-server`, over its `rlgp.reach.v1.Reachability` API.
+//!
+//! Both answer the same questions the same way: the in-process adapter is the same code the
+//! server runs.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use nalgebra::Point3;
+use reach_api::proto::reachability_client::ReachabilityClient;
+use reach_api::proto::{self, PointPair};
+use reach_core::engine::{Engine, EngineError};
+
+/// A reachability cost: the graph's path cost, or `+inf` with the reason when no path exists.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reach {
+    /// Path cost (Eq. 3 summed along the path), `f64::INFINITY` when unreachable.
+    pub cost: f64,
+    /// Why there is no path (empty when there is one).
+    pub reason: String,
+    /// Whether the answer came from the solution library.
+    pub from_library: bool,
+    /// Whether both points can be reached at all (an infinite cost with `reachable` means the
+    /// graph has no path as it stands).
+    pub reachable: bool,
+}
+
+/// A waypoint path between two end-effector positions.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Waypoints {
+    /// Configurations from start to goal (base first).
+    pub configurations: Vec<Vec<f64>>,
+    /// End-effector position of each.
+    pub positions: Vec<[f64; 3]>,
+    /// Path cost.
+    pub cost: f64,
+    /// Whether the answer came from the solution library.
+    pub from_library: bool,
+}
+
+/// Why the oracle could not answer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum OracleError {
+    /// The question was malformed (NaN, outside the graph's box): a planner bug or bad scenario.
+    #[error("bad reachability question: {0}")]
+    BadQuestion(String),
+    /// No collision-free path, or an unreachable point.
+    #[error("{0}")]
+    NoPath(String),
+    /// The graph or the server is not usable (not built, unreachable, wrong workspace).
+    #[error("reachability service: {0}")]
+    Service(String),
+}
+
+/// Heuristic costs and waypoints from a reachability graph.
+pub trait ReachOracle: std::fmt::Debug {
+    /// Signature of the workspace the graph was built for.
+    fn signature(&self) -> String;
+
+    /// Costs of many pairs in one batch, in order.
+    ///
+    /// # Errors
+    /// [`OracleError`] when the batch as a whole cannot be answered.
+    fn heuristic(&self, pairs: &[(Point3<f64>, Point3<f64>)]) -> Result<Vec<Reach>, OracleError>;
+
+    /// The graph's path from `start` to `goal`.
+    ///
+    /// # Errors
+    /// [`OracleError::NoPath`] when there is none.
+    fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError>;
+
+    /// The graph's path between two given configurations (solved keyframes) whose end
+    /// effectors are at `start` and `goal`: the ends are joined to the graph as they are.
+    ///
+    /// # Errors
+    /// [`OracleError::BadQuestion`] for an unusable configuration, [`OracleError::NoPath`].
+    fn anchored_waypoints(
+        &self,
+        start: (&Point3<f64>, &[f64]),
+        goal: (&Point3<f64>, &[f64]),
+    ) -> Result<Waypoints, OracleError>;
+}
+
+/// The engine inside the planner.
+#[derive(Debug, Clone)]
+pub struct InProcess {
+    engine: Arc<Engine>,
+}
+
+impl InProcess {
+    /// Wraps an engine whose graph is built.
+    pub fn new(engine: Arc<Engine>) -> InProcess {
+        InProcess { engine }
+    }
+
+    /// The engine.
+    pub fn engine(&self) -> &Arc<Engine> {
+        &self.engine
+    }
+}
+
+fn engine_error(e: EngineError) -> OracleError {
+    match e {
+        EngineError::Query(q) => match q {
+            reach_core::graph::QueryError::NotFinite { .. }
+            | reach_core::graph::QueryError::OutOfBounds { .. }
+            | reach_core::graph::QueryError::BadConfiguration { .. } => {
+                OracleError::BadQuestion(q.to_string())
+            }
+            reach_core::graph::QueryError::NotBuilt => OracleError::Service(q.to_string()),
+            other => OracleError::NoPath(other.to_string()),
+        },
+        other => OracleError::Service(other.to_string()),
+    }
+}
+
+impl ReachOracle for InProcess {
+    fn signature(&self) -> String {
+        self.engine.workspace().signature().to_string()
+    }
+
+    fn heuristic(&self, pairs: &[(Point3<f64>, Point3<f64>)]) -> Result<Vec<Reach>, OracleError> {
+        let answers = self.engine.heuristic(pairs, None).map_err(engine_error)?;
+        Ok(answers
+            .into_iter()
+            .map(|a| Reach {
+                cost: a.cost,
+                reason: a.reason,
+                from_library: a.from_library,
+                reachable: a.reachable,
+            })
+            .collect())
+    }
+
+    fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
+        let r = self.engine.query_path(start, goal).map_err(engine_error)?;
+        Ok(Waypoints {
+            configurations: r.path,
+            positions: r.positions,
+            cost: r.cost,
+            from_library: r.from_library,
+        })
+    }
+
+    fn anchored_waypoints(
+        &self,
+        start: (&Point3<f64>, &[f64]),
+        goal: (&Point3<f64>, &[f64]),
+    ) -> Result<Waypoints, OracleError> {
+        let r = self
+            .engine
+            .query_path_anchored(start.0, goal.0, Some(start.1), Some(goal.1))
+            .map_err(engine_error)?;
+        Ok(Waypoints {
+            configurations: r.path,
+            positions: r.positions,
+            cost: r.cost,
+            from_library: r.from_library,
+        })
+    }
+}
+
+/// A running reach-server. Holds its own single-threaded tokio runtime, so the planner stays
+/// synchronous.
+#[derive(Debug)]
+pub struct Grpc {
+    runtime: tokio::runtime::Runtime,
+    client: ReachabilityClient<tonic::transport::Channel>,
+    signature: String,
+    timeout: Duration,
+}
+
+impl Grpc {
+    /// Connects to `url` (e.g. `http://127.0.0.1:50051`), checks that the server's graph is
+    /// built and, when `expected_signature` is given, that it serves that workspace.
+    ///
+    /// # Errors
+    /// [`OracleError::Service`] saying what went wrong and what to do.
+    pub fn connect(url: &str, expected_signature: Option<&str>) -> Result<Grpc, OracleError> {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(|e| OracleError::Service(format!("cannot start the gRPC runtime: {e}")))?;
+        let endpoint = tonic::transport::Endpoint::from_shared(url.to_string())
+            .map_err(|e| OracleError::Service(format!("bad server URL '{url}': {e}")))?
+            .connect_timeout(Duration::from_secs(5));
+        let channel = runtime.block_on(endpoint.connect()).map_err(|e| {
+            OracleError::Service(format!(
+                "cannot reach the reach-server at {url}: {e}; is it running (reach-server \
+                 --scenario ... --listen ...)?"
+            ))
+        })?;
+        let mut client = ReachabilityClient::new(channel)
+            .max_decoding_message_size(64 << 20)
+            .max_encoding_message_size(16 << 20);
+        let ws = runtime
+            .block_on(client.get_workspace(proto::GetWorkspaceRequest {}))
+            .map_err(|s| OracleError::Service(format!("GetWorkspace: {}", s.message())))?
+            .into_inner();
+        if let Some(expected) = expected_signature
+            && expected != ws.signature
+        {
+            return Err(OracleError::Service(format!(
+                "the server at {url} serves workspace {} (scene '{}'), but this scenario's is \
+                 {expected}: start the server with the same scenario file",
+                ws.signature, ws.scene
+            )));
+        }
+        if !ws.built {
+            return Err(OracleError::Service(format!(
+                "the server at {url} has not built its graph yet: wait for it or call BuildGraph"
+            )));
+        }
+        Ok(Grpc {
+            runtime,
+            client,
+            signature: ws.signature,
+            timeout: Duration::from_secs(60),
+        })
+    }
+}
+
+/// What a status from the server means to the planner: a bad question (ours to fix), no path
+/// (an answer), or a service that cannot answer now (every other code, named).
+fn status_error(s: &tonic::Status) -> OracleError {
+    use tonic::Code;
+    match s.code() {
+        Code::InvalidArgument => OracleError::BadQuestion(s.message().to_string()),
+        Code::NotFound => OracleError::NoPath(s.message().to_string()),
+        Code::Ok
+        | Code::Cancelled
+        | Code::Unknown
+        | Code::DeadlineExceeded
+        | Code::AlreadyExists
+        | Code::PermissionDenied
+        | Code::ResourceExhausted
+        | Code::OutOfRange
+        | Code::FailedPrecondition
+        | Code::Aborted
+        | Code::Unimplemented
+        | Code::Internal
+        | Code::Unavailable
+        | Code::DataLoss
+        | Code::Unauthenticated => OracleError::Service(format!("{:?}: {}", s.code(), s.message())),
+    }
+}
+
+impl ReachOracle for Grpc {
+    fn signature(&self) -> String {
+        self.signature.clone()
+    }
+
+    fn heuristic(&self, pairs: &[(Point3<f64>, Point3<f64>)]) -> Result<Vec<Reach>, OracleError> {
+        let mut request = tonic::Request::new(proto::QueryHeuristicRequest {
+            workspace_signature: self.signature.clone(),
+            pairs: pairs
+                .iter()
+                .map(|(s, g)| PointPair {
+                    start: Some((*s).into()),
+                    goal: Some((*g).into()),
+                })
+                .collect(),
+        });
+        request.set_timeout(self.timeout);
+        let mut client = self.client.clone();
+        let r = self
+            .runtime
+            .block_on(client.query_heuristic(request))
+            .map_err(|s| status_error(&s))?
+            .into_inner();
+        Ok(r.costs
+            .iter()
+            .enumerate()
+            .map(|(i, &cost)| Reach {
+                cost,
+                reason: r.reasons.get(i).cloned().unwrap_or_default(),
+                from_library: r.from_library.get(i).copied().unwrap_or(false),
+                reachable: r
+                    .points_reachable
+                    .get(i)
+                    .copied()
+                    .unwrap_or(cost.is_finite()),
+            })
+            .collect())
+    }
+
+    fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
+        self.path(proto::QueryPathRequest {
+            workspace_signature: self.signature.clone(),
+            start: Some((*start).into()),
+            goal: Some((*goal).into()),
+            start_configuration: None,
+            goal_configuration: None,
+        })
+    }
+
+    fn anchored_waypoints(
+        &self,
+        start: (&Point3<f64>, &[f64]),
+        goal: (&Point3<f64>, &[f64]),
+    ) -> Result<Waypoints, OracleError> {
+        self.path(proto::QueryPathRequest {
+            workspace_signature: self.signature.clone(),
+            start: Some((*start.0).into()),
+            goal: Some((*goal.0).into()),
+            start_configuration: Some(proto::Configuration {
+                q: start.1.to_vec(),
+            }),
+            goal_configuration: Some(proto::Configuration { q: goal.1.to_vec() }),
+        })
+    }
+}
+
+impl Grpc {
+    /// The server's whole graph (GetGraph), as a snapshot.
+    ///
+    /// # Errors
+    /// The RPC's failure, or [`OracleError::Service`] naming what is malformed in the reply.
+    pub fn graph(&self) -> Result<reach_core::graph::GraphSnapshot, OracleError> {
+        let mut request = tonic::Request::new(proto::GetGraphRequest {
+            workspace_signature: self.signature.clone(),
+        });
+        request.set_timeout(self.timeout);
+        let mut client = self.client.clone();
+        let g = self
+            .runtime
+            .block_on(client.get_graph(request))
+            .map_err(|s| status_error(&s))?
+            .into_inner();
+        g.into_snapshot()
+            .map_err(|e| OracleError::Service(format!("GetGraph: {e}")))
+    }
+
+    fn path(&self, req: proto::QueryPathRequest) -> Result<Waypoints, OracleError> {
+        let mut request = tonic::Request::new(req);
+        request.set_timeout(self.timeout);
+        let mut client = self.client.clone();
+        let r = self
+            .runtime
+            .block_on(client.query_path(request))
+            .map_err(|s| status_error(&s))?
+            .into_inner();
+        Ok(Waypoints {
+            configurations: r.path.into_iter().map(|c| c.q).collect(),
+            positions: r.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            cost: r.cost,
+            from_library: r.from_library,
+        })
+    }
+}

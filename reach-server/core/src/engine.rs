@@ -1,0 +1,634 @@
+//! The engine: one workspace's graph, its solution library and statistics, shared by many
+//! callers. The gRPC service is a thin layer over it; the planner uses it in-process when no
+//! server is given.
+//!
+//! Concurrency: library lookups run concurrently and never wait for the graph. A question the
+//! library cannot answer takes the graph's lock (queries repair the graph, so they are
+//! serialised), looks in the library again (another caller may have just answered it), then asks
+//! the graph and stores the answer. The graph is saved to the store after a build and by
+//! [`Engine::flush`] when it has changed.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Instant;
+
+use nalgebra::Point3;
+
+use crate::graph::{
+    self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphSnapshot, QueryError,
+    ReachGraph, Repairs,
+};
+use crate::stop::{Stop, Stopped};
+use crate::store::{PathKey, Store, StoreError, StoredPath};
+use crate::workspace::Workspace;
+
+/// Latencies kept for the summaries (the most recent ones).
+const LATENCY_WINDOW: usize = 4096;
+
+/// Why the engine could not answer.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    /// The question was bad or has no answer.
+    #[error(transparent)]
+    Query(#[from] QueryError),
+    /// The graph could not be built or restored.
+    #[error(transparent)]
+    Graph(#[from] GraphError),
+    /// The store failed.
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// The caller's deadline passed.
+    #[error("deadline exceeded after {done} of {total} pairs")]
+    Deadline {
+        /// Pairs answered.
+        done: usize,
+        /// Pairs asked.
+        total: usize,
+    },
+    /// The caller cancelled.
+    #[error("cancelled after {done} of {total} pairs")]
+    Cancelled {
+        /// Pairs answered.
+        done: usize,
+        /// Pairs asked.
+        total: usize,
+    },
+}
+
+impl EngineError {
+    /// The error of a heuristic request stopped by `why` after `done` of `total` pairs.
+    pub fn stopped(why: Stopped, done: usize, total: usize) -> EngineError {
+        match why {
+            Stopped::Cancelled => EngineError::Cancelled { done, total },
+            Stopped::DeadlineExceeded => EngineError::Deadline { done, total },
+        }
+    }
+}
+
+/// A path answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathResult {
+    /// Configurations from start to goal, base first.
+    pub path: Vec<Vec<f64>>,
+    /// End-effector position of each configuration.
+    pub positions: Vec<[f64; 3]>,
+    /// Eq. 3 cost of the path.
+    pub cost: f64,
+    /// Whether the answer came from the library.
+    pub from_library: bool,
+    /// Repairs the graph made for it (zero for a library answer).
+    pub repairs: Repairs,
+}
+
+/// One pair's heuristic answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeuristicAnswer {
+    /// The path cost, or `f64::INFINITY` when there is no path.
+    pub cost: f64,
+    /// Why there is no path (empty when there is one).
+    pub reason: String,
+    /// Whether the answer came from the library.
+    pub from_library: bool,
+    /// Whether both points can be reached (false only for an IK-unreachable point).
+    pub reachable: bool,
+}
+
+/// Latency summary, microseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LatencySummary {
+    /// Samples summarised (the most recent ones).
+    pub count: u64,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Largest.
+    pub max_us: f64,
+}
+
+/// Statistics of an engine since it started (graph counters persist across restarts).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EngineStats {
+    /// Path questions asked (QueryPath and each heuristic pair).
+    pub queries: u64,
+    /// Answered from the library.
+    pub library_hits: u64,
+    /// Questions that failed (unreachable, no path).
+    pub failures: u64,
+    /// Graph counters (edges checked and removed, nodes enhanced ...).
+    pub graph: GraphCounters,
+    /// Build wall time, seconds.
+    pub build_seconds: f64,
+    /// Nodes now.
+    pub nodes: usize,
+    /// Edges now.
+    pub edges: usize,
+    /// Latency of library answers.
+    pub library_latency: LatencySummary,
+    /// Latency of graph answers.
+    pub graph_latency: LatencySummary,
+}
+
+/// What `stats` and `is_built` report about the graph, refreshed whenever the graph changes, so
+/// they never wait behind a build or a long query.
+#[derive(Debug, Clone, Copy, Default)]
+struct GraphSummary {
+    built: bool,
+    counters: GraphCounters,
+    build_seconds: f64,
+    nodes: usize,
+    edges: usize,
+}
+
+impl GraphSummary {
+    fn of(g: &ReachGraph) -> GraphSummary {
+        GraphSummary {
+            built: g.is_built(),
+            counters: g.counters(),
+            build_seconds: g.build_seconds(),
+            nodes: g.node_count(),
+            edges: g.edge_count(),
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct Latencies {
+    library: VecDeque<f64>,
+    graph: VecDeque<f64>,
+}
+
+/// Graph + library + statistics of one workspace.
+#[derive(Debug)]
+pub struct Engine {
+    ws: Arc<Workspace>,
+    graph: Mutex<ReachGraph>,
+    summary: Mutex<GraphSummary>,
+    store: Arc<dyn Store>,
+    dirty: AtomicBool,
+    queries: AtomicU64,
+    hits: AtomicU64,
+    failures: AtomicU64,
+    latencies: Mutex<Latencies>,
+}
+
+impl Engine {
+    /// An engine for `ws` over `store`; restores the graph saved for this workspace's signature
+    /// when there is one (a stored graph that does not decode or fit is logged and ignored).
+    ///
+    /// # Errors
+    /// [`EngineError::Store`] when the store cannot be read.
+    pub fn open(ws: Arc<Workspace>, store: Arc<dyn Store>) -> Result<Engine, EngineError> {
+        let graph = match store.load_graph(ws.signature()) {
+            Ok(Some(bytes)) => match decode_graph(&ws, &bytes) {
+                Ok(g) => {
+                    tracing::info!(
+                        nodes = g.node_count(),
+                        edges = g.edge_count(),
+                        signature = ws.signature(),
+                        "restored the stored graph"
+                    );
+                    g
+                }
+                Err(e) => {
+                    tracing::warn!("ignoring the stored graph: {e}; it will be rebuilt");
+                    ReachGraph::new(Arc::clone(&ws))
+                }
+            },
+            Ok(None) => {
+                let others = store.stored_graph_signatures()?;
+                if !others.is_empty() {
+                    tracing::info!(
+                        "the store holds graphs for {} other workspace(s), not this one ({}); \
+                         a new graph will be built",
+                        others.len(),
+                        ws.signature()
+                    );
+                }
+                ReachGraph::new(Arc::clone(&ws))
+            }
+            Err(StoreError::Mismatch { expected, found }) => {
+                tracing::warn!(
+                    "the stored graph was written for {found}, this workspace is {expected}: \
+                     refusing it; a new graph will be built"
+                );
+                ReachGraph::new(Arc::clone(&ws))
+            }
+            Err(e) => return Err(e.into()),
+        };
+        Ok(Engine {
+            ws,
+            summary: Mutex::new(GraphSummary::of(&graph)),
+            graph: Mutex::new(graph),
+            store,
+            dirty: AtomicBool::new(false),
+            queries: AtomicU64::new(0),
+            hits: AtomicU64::new(0),
+            failures: AtomicU64::new(0),
+            latencies: Mutex::new(Latencies::default()),
+        })
+    }
+
+    /// The workspace.
+    pub fn workspace(&self) -> &Arc<Workspace> {
+        &self.ws
+    }
+
+    /// The store.
+    pub fn store(&self) -> &Arc<dyn Store> {
+        &self.store
+    }
+
+    /// Whether the graph is built (does not wait for a build or query in progress).
+    pub fn is_built(&self) -> bool {
+        self.summary().built
+    }
+
+    /// Builds the graph if it is not built (idempotent), then saves it.
+    ///
+    /// # Errors
+    /// [`EngineError::Graph`] when too few nodes validate, [`EngineError::Store`] when saving
+    /// fails.
+    pub fn build(
+        &self,
+        progress: &mut dyn FnMut(BuildProgress),
+    ) -> Result<BuildReport, EngineError> {
+        let mut g = self.lock_graph();
+        let was_built = g.is_built();
+        let report = g.build(progress);
+        self.refresh(&g);
+        let report = report?;
+        if !was_built {
+            self.save_graph(&g)?;
+        }
+        Ok(report)
+    }
+
+    /// Cheapest collision-free path from `start` to `goal`: from the library when it holds the
+    /// pair (either way round), else from the graph (then stored).
+    ///
+    /// # Errors
+    /// [`EngineError::Query`] for a bad point, an unreachable one or no path;
+    /// [`EngineError::Store`] when the library fails.
+    pub fn query_path(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+    ) -> Result<PathResult, EngineError> {
+        self.query_path_until(start, goal, &Stop::never())
+    }
+
+    /// [`Engine::query_path`] that stops when `stop` fires (also while it waits for the graph,
+    /// and checked again once it has the graph): [`QueryError::Stopped`], and then nothing is
+    /// stored, not even an answer the graph finished just as `stop` fired.
+    ///
+    /// # Errors
+    /// As [`Engine::query_path`], and [`EngineError::Query`] with [`QueryError::Stopped`].
+    pub fn query_path_until(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        stop: &Stop,
+    ) -> Result<PathResult, EngineError> {
+        let params = self.ws.params();
+        graph::check_point(params, "start", start)?;
+        graph::check_point(params, "goal", goal)?;
+        let t0 = Instant::now();
+        self.queries.fetch_add(1, Ordering::Relaxed);
+        let (key, reversed) = PathKey::new(start, goal);
+        let sig = self.ws.signature();
+        if let Some(hit) = self.store.get_path(sig, &key)? {
+            return Ok(self.library_answer(hit, reversed, t0));
+        }
+        let mut g = self.lock_graph();
+        if let Some(hit) = self.store.get_path(sig, &key)? {
+            drop(g);
+            return Ok(self.library_answer(hit, reversed, t0));
+        }
+        stop.check().map_err(QueryError::from)?;
+        let answer = g.query_until(start, goal, stop);
+        self.refresh(&g);
+        let answer = match answer {
+            Ok(a) => a,
+            Err(QueryError::Stopped(why)) => {
+                // Not a failure of the question; the graph may have changed before the stop.
+                self.dirty.store(true, Ordering::Relaxed);
+                return Err(QueryError::Stopped(why).into());
+            }
+            Err(e) => {
+                self.failures.fetch_add(1, Ordering::Relaxed);
+                self.dirty.store(true, Ordering::Relaxed);
+                return Err(e.into());
+            }
+        };
+        self.dirty.store(true, Ordering::Relaxed);
+        stop.check().map_err(QueryError::from)?;
+        let stored = StoredPath {
+            path: answer.path.clone(),
+            cost: answer.cost,
+            positions: answer.positions.clone(),
+        };
+        let canonical = if reversed { stored.reversed() } else { stored };
+        // Store before releasing the graph: a caller waiting for the lock with the same question
+        // must find the answer when it looks again, not compute it a second time.
+        let saved = self.store.put_path(sig, &key, &canonical);
+        drop(g);
+        saved?;
+        self.record(t0, false);
+        Ok(PathResult {
+            path: answer.path,
+            positions: answer.positions,
+            cost: answer.cost,
+            from_library: false,
+            repairs: answer.repairs,
+        })
+    }
+
+    /// A path between two given end configurations (a planner's keyframes) through the graph:
+    /// [`ReachGraph::query_anchored`]. The library is neither asked nor written: its entries
+    /// are keyed by positions and their ends are the graph's own solutions, not these.
+    ///
+    /// # Errors
+    /// As [`Engine::query_path`], and [`QueryError::BadConfiguration`] for an unusable anchor.
+    ///
+    /// [`QueryError::BadConfiguration`]: crate::graph::QueryError::BadConfiguration
+    pub fn query_path_anchored(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+    ) -> Result<PathResult, EngineError> {
+        self.query_path_anchored_until(start, goal, start_q, goal_q, &Stop::never())
+    }
+
+    /// [`Engine::query_path_anchored`] that stops when `stop` fires (see
+    /// [`Engine::query_path_until`]).
+    ///
+    /// # Errors
+    /// As [`Engine::query_path_anchored`], and [`QueryError::Stopped`].
+    pub fn query_path_anchored_until(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+        stop: &Stop,
+    ) -> Result<PathResult, EngineError> {
+        let params = self.ws.params();
+        graph::check_point(params, "start", start)?;
+        graph::check_point(params, "goal", goal)?;
+        let t0 = Instant::now();
+        self.queries.fetch_add(1, Ordering::Relaxed);
+        let mut g = self.lock_graph();
+        stop.check().map_err(QueryError::from)?;
+        let answer = g.query_anchored_until(start, goal, start_q, goal_q, stop);
+        self.refresh(&g);
+        drop(g);
+        self.dirty.store(true, Ordering::Relaxed);
+        let answer = answer.inspect_err(|e| {
+            if !matches!(e, QueryError::Stopped(_)) {
+                self.failures.fetch_add(1, Ordering::Relaxed);
+            }
+        })?;
+        self.record(t0, false);
+        Ok(PathResult {
+            path: answer.path,
+            positions: answer.positions,
+            cost: answer.cost,
+            from_library: false,
+            repairs: answer.repairs,
+        })
+    }
+
+    /// The library's answer to `start -> goal`, if it holds one: validation and one store
+    /// lookup, never the graph, so it is cheap enough to call on an async thread before handing
+    /// a miss to [`Engine::query_path`] on a blocking thread. Counts as a query when it hits.
+    ///
+    /// # Errors
+    /// [`EngineError::Query`] for a bad point; [`EngineError::Store`].
+    pub fn lookup(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+    ) -> Result<Option<PathResult>, EngineError> {
+        let params = self.ws.params();
+        graph::check_point(params, "start", start)?;
+        graph::check_point(params, "goal", goal)?;
+        let t0 = Instant::now();
+        let (key, reversed) = PathKey::new(start, goal);
+        match self.store.get_path(self.ws.signature(), &key)? {
+            Some(hit) => {
+                self.queries.fetch_add(1, Ordering::Relaxed);
+                Ok(Some(self.library_answer(hit, reversed, t0)))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Nodes and edges of the graph as of the last finished operation (never waits).
+    pub fn graph_size(&self) -> (usize, usize) {
+        let s = self.summary();
+        (s.nodes, s.edges)
+    }
+
+    /// Heuristic costs of many pairs, in order. Every point is validated first (a bad one fails
+    /// the whole request, naming `pairs[i].start` or `pairs[i].goal`); an unreachable pair gets
+    /// `f64::INFINITY` and its reason. Stops with [`EngineError::Deadline`] once `deadline`
+    /// passes.
+    ///
+    /// # Errors
+    /// [`EngineError::Query`] for a bad point, [`EngineError::Deadline`], or
+    /// [`EngineError::Store`].
+    pub fn heuristic(
+        &self,
+        pairs: &[(Point3<f64>, Point3<f64>)],
+        deadline: Option<Instant>,
+    ) -> Result<Vec<HeuristicAnswer>, EngineError> {
+        self.heuristic_until(pairs, &Stop::at(deadline))
+    }
+
+    /// [`Engine::heuristic`] that stops when `stop` fires: checked between pairs and inside
+    /// each pair's graph query ([`Engine::query_path_until`]); the pair it stopped in is not
+    /// stored.
+    ///
+    /// # Errors
+    /// As [`Engine::heuristic`], and [`EngineError::Cancelled`] when `stop` is cancelled.
+    pub fn heuristic_until(
+        &self,
+        pairs: &[(Point3<f64>, Point3<f64>)],
+        stop: &Stop,
+    ) -> Result<Vec<HeuristicAnswer>, EngineError> {
+        let params = self.ws.params();
+        for (i, (s, g)) in pairs.iter().enumerate() {
+            graph::check_point(params, &format!("pairs[{i}].start"), s)?;
+            graph::check_point(params, &format!("pairs[{i}].goal"), g)?;
+        }
+        let mut out = Vec::with_capacity(pairs.len());
+        for (i, (s, g)) in pairs.iter().enumerate() {
+            if let Err(why) = stop.check() {
+                return Err(EngineError::stopped(why, i, pairs.len()));
+            }
+            match self.query_path_until(s, g, stop) {
+                Ok(r) => out.push(HeuristicAnswer {
+                    cost: r.cost,
+                    reason: String::new(),
+                    from_library: r.from_library,
+                    reachable: true,
+                }),
+                Err(EngineError::Query(QueryError::Stopped(why))) => {
+                    return Err(EngineError::stopped(why, i, pairs.len()));
+                }
+                Err(EngineError::Query(e)) => out.push(HeuristicAnswer {
+                    cost: f64::INFINITY,
+                    reachable: !matches!(e, crate::graph::QueryError::Unreachable { .. }),
+                    reason: e.to_string(),
+                    from_library: false,
+                }),
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(out)
+    }
+
+    /// A copy of the whole graph.
+    pub fn snapshot(&self) -> GraphSnapshot {
+        self.lock_graph().snapshot()
+    }
+
+    /// Runs `f` on the graph under its lock (for tools and tests that inspect it).
+    pub fn with_graph<R>(&self, f: impl FnOnce(&mut ReachGraph) -> R) -> R {
+        let mut g = self.lock_graph();
+        let out = f(&mut g);
+        self.refresh(&g);
+        out
+    }
+
+    /// Statistics (does not wait for a build or query in progress: the graph figures are those
+    /// of the last one finished).
+    pub fn stats(&self) -> EngineStats {
+        let GraphSummary {
+            counters: graph,
+            build_seconds,
+            nodes,
+            edges,
+            ..
+        } = self.summary();
+        let lat = self
+            .latencies
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        EngineStats {
+            queries: self.queries.load(Ordering::Relaxed),
+            library_hits: self.hits.load(Ordering::Relaxed),
+            failures: self.failures.load(Ordering::Relaxed),
+            graph,
+            build_seconds,
+            nodes,
+            edges,
+            library_latency: summarise(&lat.library),
+            graph_latency: summarise(&lat.graph),
+        }
+    }
+
+    /// Saves the graph if queries changed it, then makes the store durable.
+    ///
+    /// # Errors
+    /// [`EngineError::Store`].
+    pub fn flush(&self) -> Result<(), EngineError> {
+        if self.dirty.swap(false, Ordering::Relaxed) {
+            let g = self.lock_graph();
+            if let Err(e) = self.save_graph(&g) {
+                self.dirty.store(true, Ordering::Relaxed);
+                return Err(e);
+            }
+        }
+        self.store.flush()?;
+        Ok(())
+    }
+
+    fn save_graph(&self, g: &ReachGraph) -> Result<(), EngineError> {
+        let bytes = postcard::to_allocvec(&g.snapshot()).map_err(|e| StoreError::Corrupt {
+            what: "graph snapshot".to_string(),
+            message: format!("cannot encode: {e}"),
+        })?;
+        self.store.save_graph(self.ws.signature(), &bytes)?;
+        Ok(())
+    }
+
+    fn summary(&self) -> GraphSummary {
+        *self
+            .summary
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn refresh(&self, g: &ReachGraph) {
+        *self
+            .summary
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = GraphSummary::of(g);
+    }
+
+    fn lock_graph(&self) -> MutexGuard<'_, ReachGraph> {
+        // A panic while holding the lock cannot leave the graph half-edited in a way that breaks
+        // later queries (every edit is a whole node or edge), so keep serving.
+        self.graph
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn library_answer(&self, hit: StoredPath, reversed: bool, t0: Instant) -> PathResult {
+        self.hits.fetch_add(1, Ordering::Relaxed);
+        let p = if reversed { hit.reversed() } else { hit };
+        self.record(t0, true);
+        PathResult {
+            path: p.path,
+            positions: p.positions,
+            cost: p.cost,
+            from_library: true,
+            repairs: Repairs::default(),
+        }
+    }
+
+    fn record(&self, t0: Instant, library: bool) {
+        let us = t0.elapsed().as_secs_f64() * 1e6;
+        let mut lat = self
+            .latencies
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        let q = if library {
+            &mut lat.library
+        } else {
+            &mut lat.graph
+        };
+        if q.len() == LATENCY_WINDOW {
+            q.pop_front();
+        }
+        q.push_back(us);
+    }
+}
+
+fn decode_graph(ws: &Arc<Workspace>, bytes: &[u8]) -> Result<ReachGraph, EngineError> {
+    let snap: GraphSnapshot = postcard::from_bytes(bytes).map_err(|e| StoreError::Corrupt {
+        what: "graph snapshot".to_string(),
+        message: e.to_string(),
+    })?;
+    Ok(ReachGraph::from_snapshot(Arc::clone(ws), snap)?)
+}
+
+fn summarise(v: &VecDeque<f64>) -> LatencySummary {
+    if v.is_empty() {
+        return LatencySummary::default();
+    }
+    let mut s: Vec<f64> = v.iter().copied().collect();
+    s.sort_by(f64::total_cmp);
+    let at = |q: f64| s[((s.len() - 1) as f64 * q).round() as usize];
+    LatencySummary {
+        count: s.len() as u64,
+        p50_us: at(0.5),
+        p99_us: at(0.99),
+        max_us: s[s.len() - 1],
+    }
+}

@@ -1,0 +1,301 @@
+//! `reach-server`: serves the reachability graph of one workspace over gRPC.
+//!
+//! ```text
+//! reach-server --scenario scenarios/sorting.toml [--db ./reach-db] [--listen 127.0.0.1:50051]
+//!     [--no-build] [--recover] [--reflection] [--max-connections 256] [--max-concurrent-streams 64]
+//!     [--keepalive-interval 60] [--keepalive-timeout 20] [--tcp-keepalive 60]
+//! ```
+//!
+//! Prints `listening on ADDR` (the bound address) on stdout as soon as it accepts connections;
+//! logs go to stderr (`RUST_LOG`, default `info`). Unless the graph is restored from the
+//! database, it is built in the background while the server already answers (health
+//! NOT_SERVING and queries FAILED_PRECONDITION until it is built). SIGTERM or SIGINT: health
+//! NOT_SERVING, stop accepting, drain in-flight requests, flush the database, exit 0. Setup
+//! failures print one `error: ...` line on stderr and exit 1; so does a damaged database
+//! (naming what is wrong), unless `--recover` moves it aside and keeps what still checks.
+
+use std::io::{IsTerminal as _, Write as _};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::anyhow;
+use clap::Parser;
+use reach_core::engine::Engine;
+use reach_core::store::Store;
+use reach_core::workspace::Workspace;
+use reach_server::service::{self, ReachService, ServeOptions};
+use reach_store::SledStore;
+use tokio::signal::unix::{SignalKind, signal};
+
+/// How often the solution library and a changed graph are flushed to disk.
+const FLUSH_EVERY: Duration = Duration::from_secs(1);
+
+/// How long the runtime waits for blocking work (a running build) when the process exits.
+const EXIT_GRACE: Duration = Duration::from_millis(500);
+
+/// The R-LGP reachability server: a lazily repaired reachability graph and solution library of
+/// one workspace (robot + static world), served over gRPC.
+#[derive(Debug, Parser)]
+#[command(name = "reach-server", version)]
+struct Cli {
+    /// Scenario file (TOML): robot, static world and `[graph]` parameters.
+    #[arg(long, value_name = "FILE")]
+    scenario: PathBuf,
+    /// Database directory of the solution library and the stored graph (created if missing).
+    #[arg(long, value_name = "DIR", default_value = "./reach-db")]
+    db: PathBuf,
+    /// Address to listen on (port 0 picks a free port; the bound address is printed).
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:50051")]
+    listen: String,
+    /// If the database is damaged (a record that does not check, records or the graph lost, a
+    /// missing part), move it aside to `<db>.damaged-<unix seconds>`, keep every record that
+    /// still checks in a new one, say how many, and start. Without it a damaged database is
+    /// refused (exit 1).
+    #[arg(long)]
+    recover: bool,
+    /// Do not build the graph at start (clients call BuildGraph).
+    #[arg(long)]
+    no_build: bool,
+    /// Serve gRPC reflection (v1 and v1alpha), for tools such as grpcurl; off unless given.
+    #[arg(long)]
+    reflection: bool,
+    /// Most connections open at once; one beyond it is closed as soon as it is accepted, with a
+    /// WARN line naming the limit and the peer.
+    #[arg(long, value_name = "N", default_value_t = 256,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    max_connections: u32,
+    /// Most concurrent calls (HTTP/2 streams) per connection; a client queues calls beyond it.
+    #[arg(long, value_name = "N", default_value_t = 64,
+          value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    max_concurrent_streams: u32,
+    /// Seconds between HTTP/2 keepalive pings on each connection (0: no pings).
+    #[arg(long, value_name = "SECS", default_value_t = 60,
+          value_parser = clap::value_parser!(u64).range(0..=86_400))]
+    keepalive_interval: u64,
+    /// Seconds a keepalive ping may go unanswered before the connection is closed.
+    #[arg(long, value_name = "SECS", default_value_t = 20,
+          value_parser = clap::value_parser!(u64).range(1..=3_600))]
+    keepalive_timeout: u64,
+    /// Seconds a connection may be idle before TCP keepalive probes it (0: off).
+    #[arg(long, value_name = "SECS", default_value_t = 60,
+          value_parser = clap::value_parser!(u64).range(0..=86_400))]
+    tcp_keepalive: u64,
+}
+
+impl Cli {
+    /// The connection limits and reflection setting of these flags.
+    fn serve_options(&self) -> ServeOptions {
+        let secs = |s: u64| (s > 0).then(|| Duration::from_secs(s));
+        ServeOptions {
+            max_connections: self.max_connections as usize,
+            max_concurrent_streams: self.max_concurrent_streams,
+            http2_keepalive_interval: secs(self.keepalive_interval),
+            http2_keepalive_timeout: Duration::from_secs(self.keepalive_timeout),
+            tcp_keepalive: secs(self.tcp_keepalive),
+            reflection: self.reflection,
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let result = runtime.block_on(run(cli));
+    // Do not wait for a build still running on the blocking pool: it is rebuilt next time.
+    runtime.shutdown_timeout(EXIT_GRACE);
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", one_line(&e));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run(cli: Cli) -> anyhow::Result<()> {
+    // Signals first, so that one arriving right after "listening on" is not lost.
+    let mut sigterm =
+        signal(SignalKind::terminate()).map_err(|e| anyhow!("cannot watch SIGTERM: {e}"))?;
+    let mut sigint =
+        signal(SignalKind::interrupt()).map_err(|e| anyhow!("cannot watch SIGINT: {e}"))?;
+
+    let scenario = cli.scenario.clone();
+    let db = cli.db.clone();
+    let recover = cli.recover;
+    let engine = tokio::task::spawn_blocking(move || -> anyhow::Result<Engine> {
+        let ws = Workspace::load(&scenario)?;
+        tracing::info!(
+            scenario = %scenario.display(),
+            robot = ws.model().name(),
+            signature = ws.signature(),
+            "workspace loaded"
+        );
+        let store = if recover {
+            let (store, recovery) = SledStore::open_recovering(&db)?;
+            if recovery.is_none() {
+                tracing::info!(db = %db.display(), "--recover: the database is not damaged");
+            }
+            store
+        } else {
+            SledStore::open(&db)?
+        };
+        let store: Arc<dyn Store> = Arc::new(store);
+        Ok(Engine::open(Arc::new(ws), store)?)
+    })
+    .await
+    .map_err(|e| anyhow!("startup task failed: {e}"))??;
+    let engine = Arc::new(engine);
+
+    let listener = tokio::net::TcpListener::bind(&cli.listen)
+        .await
+        .map_err(|e| anyhow!("cannot listen on {}: {e}", cli.listen))?;
+    let addr = listener
+        .local_addr()
+        .map_err(|e| anyhow!("cannot read the bound address: {e}"))?;
+    {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "listening on {addr}")
+            .and_then(|()| out.flush())
+            .map_err(|e| anyhow!("cannot write to stdout: {e}"))?;
+    }
+    let mut options = cli.serve_options();
+    let (cap, lowered) = reach_server::connections::fit_to_open_file_limit(
+        options.max_connections,
+        reach_server::connections::open_file_limit(),
+    );
+    if let Some(why) = lowered {
+        tracing::warn!("{why}");
+    }
+    options.max_connections = cap;
+    tracing::info!(
+        %addr,
+        db = %cli.db.display(),
+        max_connections = options.max_connections,
+        max_concurrent_streams = cli.max_concurrent_streams,
+        reflection = cli.reflection,
+        "serving"
+    );
+
+    let svc = ReachService::new(Arc::clone(&engine)).await;
+    let svc_for_server = svc.clone();
+    let shutdown = async move {
+        let name = tokio::select! {
+            _ = sigterm.recv() => "SIGTERM",
+            _ = sigint.recv() => "SIGINT",
+        };
+        tracing::info!("{name} received");
+    };
+    let server = tokio::spawn(async move {
+        service::serve_with(svc_for_server, listener, &options, shutdown).await
+    });
+
+    let flusher = {
+        let engine = Arc::clone(&engine);
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(FLUSH_EVERY);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            tick.tick().await;
+            loop {
+                tick.tick().await;
+                let engine = Arc::clone(&engine);
+                match tokio::task::spawn_blocking(move || engine.flush()).await {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => tracing::warn!("flush failed: {e}"),
+                    Err(e) => tracing::error!("flush task failed: {e}"),
+                }
+            }
+        })
+    };
+
+    if svc.is_ready() {
+        let engine = Arc::clone(&engine);
+        let stats = tokio::task::spawn_blocking(move || engine.stats())
+            .await
+            .map_err(|e| anyhow!("stats task failed: {e}"))?;
+        tracing::info!(
+            "graph restored from the db: {} nodes, {} edges",
+            stats.nodes,
+            stats.edges
+        );
+    } else if cli.no_build {
+        tracing::info!("graph not built (--no-build): clients call BuildGraph");
+    } else {
+        let builder = svc.clone();
+        tokio::spawn(async move {
+            tracing::info!("building the graph");
+            let result = builder
+                .build(|p| {
+                    if !p.done {
+                        tracing::info!(
+                            "building: {}/{} nodes validated, {} rejected, {:.1} s",
+                            p.validated,
+                            p.target,
+                            p.rejected,
+                            p.elapsed.as_secs_f64()
+                        );
+                    }
+                })
+                .await;
+            match result {
+                Ok(r) => tracing::info!(
+                    "graph ready: {} nodes, {} edges, built in {} ms",
+                    r.nodes,
+                    r.edges,
+                    r.elapsed.as_millis()
+                ),
+                Err(status) => tracing::error!(
+                    "graph build failed: {}; still serving (health NOT_SERVING, queries \
+                     refused); BuildGraph retries",
+                    status.message()
+                ),
+            }
+        });
+    }
+
+    let served = server.await;
+    flusher.abort();
+    let flushed = {
+        let engine = Arc::clone(&engine);
+        tokio::task::spawn_blocking(move || engine.flush()).await
+    };
+    match flushed {
+        Ok(Ok(())) => tracing::info!("solution library flushed"),
+        Ok(Err(e)) => tracing::error!("final flush failed: {e}"),
+        Err(e) => tracing::error!("final flush task failed: {e}"),
+    }
+    served.map_err(|e| anyhow!("server task failed: {e}"))??;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// The error and its causes on one line, leaving out causes whose text the message already
+/// holds (most of our errors name their cause in their own text).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text.replace('\n', " ")
+}
