@@ -22,7 +22,7 @@
 //! Failures say why: out of reach by how much and which joints sat at a limit, or in collision
 //! with what.
 
-use nalgebra::{Matrix3xX, Point3, SMatrix, SVector, Unit, Vector3};
+use nalgebra::{Matrix3xX, Point3, SVector, Unit, Vector3};
 use rand::rngs::SmallRng;
 use rand::{RngExt, SeedableRng};
 
@@ -512,42 +512,10 @@ impl<'a> IkSolver<'a> {
         dq
     }
 
-    /// `dq = J+ e + (z - J+ J z)` for the first `m` rows.
+    /// `dq = J+ e + (z - J+ J z)` for the first `m` rows; a singular system gives `z`.
     fn damped_step(&self, m: usize, e: &SVector<f64, ROWS>, z: &[f64], damping: f64) -> Vec<f64> {
-        let n = z.len();
-        let rows = &self.rows;
-        let mut a = SMatrix::<f64, ROWS, ROWS>::identity();
-        for i in 0..m {
-            for j in 0..=i {
-                let mut s = 0.0;
-                for c in 0..n {
-                    s += rows[i * n + c] * rows[j * n + c];
-                }
-                a[(i, j)] = s;
-                a[(j, i)] = s;
-            }
-            a[(i, i)] += damping;
-        }
-        // rhs = e - J z
-        let mut rhs = SVector::<f64, ROWS>::zeros();
-        for i in 0..m {
-            let mut jz = 0.0;
-            for c in 0..n {
-                jz += rows[i * n + c] * z[c];
-            }
-            rhs[i] = e[i] - jz;
-        }
-        let y = match a.cholesky() {
-            Some(ch) => ch.solve(&rhs),
-            None => SVector::zeros(),
-        };
-        let mut dq = z.to_vec();
-        for (c, d) in dq.iter_mut().enumerate() {
-            for i in 0..m {
-                *d += rows[i * n + c] * y[i];
-            }
-        }
-        dq
+        let rows = &self.rows[..m * z.len()];
+        damped_least_squares(rows, &e.as_slice()[..m], z, damping).unwrap_or_else(|| z.to_vec())
     }
 
     fn apply(&self, q: &mut [f64], dq: &[f64]) {
@@ -663,6 +631,42 @@ impl<'a> IkSolver<'a> {
     }
 }
 
+/// One damped least-squares step, the one routine for it in the workspace: for the `m x n`
+/// Jacobian `rows` (row-major, `m = e.len()`, `n = z.len()`), the error `e` and a joint-space
+/// step `z` to follow in the null space,
+///
+/// `dq = J^T (J J^T + damping I)^-1 (e - J z) + z`,
+///
+/// which is `J+ e + (I - J+ J) z` with the damped pseudo-inverse `J+`. `None` when
+/// `J J^T + damping I` is not positive definite (a zero `damping` and a singular `J`), or the
+/// sizes do not match.
+pub fn damped_least_squares(rows: &[f64], e: &[f64], z: &[f64], damping: f64) -> Option<Vec<f64>> {
+    let (m, n) = (e.len(), z.len());
+    if rows.len() != m * n {
+        return None;
+    }
+    let row = |i: usize| &rows[i * n..(i + 1) * n];
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y);
+    let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
+    for i in 0..m {
+        for j in 0..=i {
+            let s = dot(row(i), row(j));
+            a[(i, j)] = s;
+            a[(j, i)] = s;
+        }
+        a[(i, i)] += damping;
+    }
+    let rhs = nalgebra::DVector::from_iterator(m, (0..m).map(|i| e[i] - dot(row(i), z)));
+    let y = a.cholesky()?.solve(&rhs);
+    let mut dq = z.to_vec();
+    for (c, d) in dq.iter_mut().enumerate() {
+        for i in 0..m {
+            *d += rows[i * n + c] * y[i];
+        }
+    }
+    Some(dq)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -682,6 +686,41 @@ mod tests {
         <limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
       <joint name="tj" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.3 0 0"/></joint>
     </robot>"#;
+
+    #[test]
+    fn damped_least_squares_is_the_damped_pseudo_inverse_with_a_null_space_step() {
+        // A 2 x 3 Jacobian, full rank: with a tiny damping the step solves J dq = e exactly and
+        // its null-space part is the projection of z.
+        let rows = [1.0, 2.0, 0.0, 0.0, 1.0, -1.0];
+        let j = nalgebra::DMatrix::from_row_slice(2, 3, &rows);
+        let e = [0.3, -0.2];
+        let z = [0.1, 0.0, 0.5];
+        let dq = damped_least_squares(&rows, &e, &z, 1e-12).unwrap();
+        let dq = nalgebra::DVector::from_vec(dq);
+        let pinv = j.clone().pseudo_inverse(1e-12).unwrap();
+        let zv = nalgebra::DVector::from_row_slice(&z);
+        let expected = &pinv * nalgebra::DVector::from_row_slice(&e)
+            + (nalgebra::DMatrix::identity(3, 3) - &pinv * &j) * &zv;
+        assert!((&dq - &expected).norm() < 1e-9, "{dq} vs {expected}");
+        assert!((&j * &dq - nalgebra::DVector::from_row_slice(&e)).norm() < 1e-9);
+        // Damping shortens the step.
+        let damped = damped_least_squares(&rows, &e, &[0.0; 3], 1.0).unwrap();
+        let plain = damped_least_squares(&rows, &e, &[0.0; 3], 1e-12).unwrap();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!(norm(&damped) < norm(&plain));
+    }
+
+    #[test]
+    fn damped_least_squares_refuses_a_singular_undamped_system_and_bad_sizes() {
+        // Two equal rows, no damping: J J^T is singular.
+        let rows = [1.0, 0.0, 1.0, 0.0];
+        assert_eq!(
+            damped_least_squares(&rows, &[1.0, 1.0], &[0.0, 0.0], 0.0),
+            None
+        );
+        assert!(damped_least_squares(&rows, &[1.0, 1.0], &[0.0, 0.0], 1e-6).is_some());
+        assert_eq!(damped_least_squares(&rows, &[1.0], &[0.0, 0.0], 1e-6), None);
+    }
 
     #[test]
     fn reaches_a_target_to_a_millimetre() {

@@ -1,7 +1,7 @@
 //! Level 2: joint optimisation of all switch keyframes.
 
 use nalgebra::{Matrix3xX, Vector3};
-use robots::ik::AxisAlignment;
+use robots::ik::{AxisAlignment, damped_least_squares};
 use robots::{FkState, IkOptions, IkSolver, RobotModel};
 
 use super::collide::{Collider, Need, PhaseScene};
@@ -537,26 +537,16 @@ impl Nlp for KeyframeNlp<'_> {
                         );
                     }
                 }
-                let m = r.len();
                 if r.iter().all(|v| v.abs() < 1e-9) {
                     break;
                 }
-                // dq = J^T (J J^T + lambda I)^-1 r
-                let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
-                for i in 0..m {
-                    for j in 0..m {
-                        a[(i, j)] = (0..n).map(|c| jrows[i][c] * jrows[j][c]).sum::<f64>();
-                    }
-                    a[(i, i)] += 1e-6;
-                }
-                let Some(ch) = a.cholesky() else {
+                let flat: Vec<f64> = jrows.concat();
+                let Some(dq) = damped_least_squares(&flat, &r, &vec![0.0; n], 1e-6) else {
                     break;
                 };
-                let y = ch.solve(&nalgebra::DVector::from_row_slice(&r));
                 for (c, qc) in q.iter_mut().enumerate() {
-                    let dq: f64 = (0..m).map(|i| jrows[i][c] * y[i]).sum();
                     let l = model.limits()[c];
-                    *qc = (*qc + dq).clamp(l.lower, l.upper);
+                    *qc = (*qc + dq[c]).clamp(l.lower, l.upper);
                 }
             }
         }

@@ -7,6 +7,7 @@
 
 use nalgebra::{Isometry3, Translation3, Vector3};
 use robots::collision::{ProximityOther, proximities};
+use robots::ik::damped_least_squares;
 use robots::{CollisionWorld, FkState};
 
 use crate::drawer;
@@ -251,15 +252,17 @@ fn hold_pose(
         }
         state.ee_jacobian(model, &mut jp);
         state.ee_rotation_jacobian(model, &mut jr);
-        let mut j = nalgebra::DMatrix::<f64>::zeros(6, n);
-        j.view_mut((0, 0), (3, n)).copy_from(&jp);
-        j.view_mut((3, 0), (3, n)).copy_from(&jr);
-        let e = nalgebra::DVector::from_iterator(6, ep.iter().chain(er.iter()).copied());
-        let jjt = &j * j.transpose() + nalgebra::DMatrix::<f64>::identity(6, 6) * 1e-6;
-        let Some(y) = jjt.lu().solve(&e) else {
+        // The stacked 6 x n Jacobian, row-major: position rows, then rotation rows.
+        let mut rows = Vec::with_capacity(6 * n);
+        for jac in [&jp, &jr] {
+            for r in 0..3 {
+                rows.extend((0..n).map(|c| jac[(r, c)]));
+            }
+        }
+        let e: Vec<f64> = ep.iter().chain(er.iter()).copied().collect();
+        let Some(dq) = damped_least_squares(&rows, &e, &vec![0.0; n], 1e-6) else {
             return Err("singular arm".to_string());
         };
-        let dq = j.transpose() * y;
         for ((v, l), d) in q.iter_mut().zip(model.limits()).zip(dq.iter()) {
             *v = l.clamp(*v + d);
         }
