@@ -333,7 +333,7 @@ impl Grpc {
             .block_on(client.get_graph(request))
             .map_err(|s| status_error(&s))?
             .into_inner();
-        g.into_snapshot()
+        reach_core::graph::GraphSnapshot::try_from(g)
             .map_err(|e| OracleError::Service(format!("GetGraph: {e}")))
     }
 

@@ -62,28 +62,58 @@ fn u64_of(v: usize) -> u64 {
     u64::try_from(v).unwrap_or(u64::MAX)
 }
 
+// Conversions destructure what they convert in full (no `..`): a field added to a core type
+// does not compile until the wire says what becomes of it.
+
 impl From<&reach_core::params::GraphParams> for GraphParams {
     fn from(p: &reach_core::params::GraphParams) -> GraphParams {
+        let reach_core::params::GraphParams {
+            n_nodes,
+            k,
+            k_max,
+            k_step,
+            w_x,
+            w_q,
+            w_c,
+            max_joint_step,
+            max_base_step,
+            min_edge_steps,
+            max_edge_states,
+            ik_cost_threshold,
+            max_replans,
+            build_sigma,
+            query_sigma,
+            sigma_shrink,
+            enhance_rounds,
+            enhance_samples,
+            max_sample_factor,
+            bridge_samples,
+            seed,
+            bounds_min: _, // on the wire in Workspace
+            bounds_max: _,
+        } = *p;
         GraphParams {
-            n_nodes: u64_of(p.n_nodes),
-            k: u64_of(p.k),
-            k_max: u64_of(p.k_max),
-            k_step: u64_of(p.k_step),
-            w_x: p.w_x,
-            w_q: p.w_q,
-            w_c: p.w_c,
-            max_joint_step: p.max_joint_step,
-            max_base_step: p.max_base_step,
-            min_edge_steps: u64_of(p.min_edge_steps),
-            ik_cost_threshold: p.ik_cost_threshold,
-            max_replans: u64_of(p.max_replans),
-            build_sigma: p.build_sigma,
-            query_sigma: p.query_sigma,
-            sigma_shrink: p.sigma_shrink,
-            enhance_rounds: u64_of(p.enhance_rounds),
-            enhance_samples: u64_of(p.enhance_samples),
-            max_sample_factor: u64_of(p.max_sample_factor),
-            seed: p.seed,
+            n_nodes: u64_of(n_nodes),
+            k: u64_of(k),
+            k_max: u64_of(k_max),
+            k_step: u64_of(k_step),
+            w_x,
+            w_q,
+            w_c,
+            max_joint_step,
+            max_base_step,
+            min_edge_steps: u64_of(min_edge_steps),
+            ik_cost_threshold,
+            max_replans: u64_of(max_replans),
+            build_sigma,
+            query_sigma,
+            sigma_shrink,
+            enhance_rounds: u64_of(enhance_rounds),
+            enhance_samples: u64_of(enhance_samples),
+            max_sample_factor: u64_of(max_sample_factor),
+            seed,
+            bridge_samples: u64_of(bridge_samples),
+            max_edge_states: u64_of(max_edge_states),
         }
     }
 }
@@ -143,23 +173,36 @@ impl BuildProgress {
 
 impl From<reach_core::graph::Repairs> for Repairs {
     fn from(r: reach_core::graph::Repairs) -> Repairs {
+        let reach_core::graph::Repairs {
+            edges_checked,
+            edges_removed,
+            nodes_enhanced,
+            replans,
+        } = r;
         Repairs {
-            edges_checked: r.edges_checked,
-            edges_removed: r.edges_removed,
-            nodes_enhanced: r.nodes_enhanced,
-            replans: r.replans,
+            edges_checked,
+            edges_removed,
+            nodes_enhanced,
+            replans,
         }
     }
 }
 
 impl From<reach_core::engine::PathResult> for QueryPathResponse {
     fn from(r: reach_core::engine::PathResult) -> QueryPathResponse {
+        let reach_core::engine::PathResult {
+            path,
+            cost,
+            from_library,
+            positions,
+            repairs,
+        } = r;
         QueryPathResponse {
-            path: r.path.into_iter().map(|q| Configuration { q }).collect(),
-            cost: r.cost,
-            from_library: r.from_library,
-            positions: r.positions.into_iter().map(Point3::from).collect(),
-            repairs: Some(r.repairs.into()),
+            path: path.into_iter().map(|q| Configuration { q }).collect(),
+            cost,
+            from_library,
+            positions: positions.into_iter().map(Point3::from).collect(),
+            repairs: Some(repairs.into()),
         }
     }
 }
@@ -170,10 +213,16 @@ impl FromIterator<reach_core::engine::HeuristicAnswer> for QueryHeuristicRespons
     ) -> QueryHeuristicResponse {
         let mut out = QueryHeuristicResponse::default();
         for a in answers {
-            out.costs.push(a.cost);
-            out.reasons.push(a.reason);
-            out.from_library.push(a.from_library);
-            out.points_reachable.push(a.reachable);
+            let reach_core::engine::HeuristicAnswer {
+                cost,
+                reason,
+                from_library,
+                reachable,
+            } = a;
+            out.costs.push(cost);
+            out.reasons.push(reason);
+            out.from_library.push(from_library);
+            out.points_reachable.push(reachable);
         }
         out
     }
@@ -191,12 +240,19 @@ impl From<reach_core::graph::NodeOrigin> for NodeOrigin {
 
 impl From<reach_core::graph::Node> for Node {
     fn from(n: reach_core::graph::Node) -> Node {
+        let reach_core::graph::Node {
+            id,
+            position,
+            q,
+            ik_cost,
+            origin,
+        } = n;
         Node {
-            id: n.id,
-            position: Some(n.position.into()),
-            q: n.q,
-            ik_cost: n.ik_cost,
-            origin: NodeOrigin::from(n.origin).into(),
+            id,
+            position: Some(position.into()),
+            q,
+            ik_cost,
+            origin: NodeOrigin::from(origin).into(),
         }
     }
 }
@@ -204,95 +260,159 @@ impl From<reach_core::graph::Node> for Node {
 impl Graph {
     /// The wire form of a snapshot of the graph of the workspace `signature`.
     pub fn from_snapshot(snap: reach_core::graph::GraphSnapshot, signature: &str) -> Graph {
+        let reach_core::graph::GraphSnapshot {
+            next_id: _, // one past the largest id: the reader derives it
+            nodes,
+            edges,
+            removed,
+            built,
+            build_seconds: _, // in GetStats
+            counters: _,      // in GetStats
+        } = snap;
         Graph {
-            nodes: snap.nodes.into_iter().map(Node::from).collect(),
-            edges: snap
-                .edges
+            nodes: nodes.into_iter().map(Node::from).collect(),
+            edges: edges
                 .into_iter()
-                .map(|(from_id, to_id, e)| Edge {
-                    from_id,
-                    to_id,
-                    cost: e.cost,
-                    checked: e.checked,
+                .map(|(from_id, to_id, e)| {
+                    let reach_core::graph::Edge { cost, checked } = e;
+                    Edge {
+                        from_id,
+                        to_id,
+                        cost,
+                        checked,
+                    }
                 })
                 .collect(),
-            removed_edges: snap
-                .removed
+            removed_edges: removed
                 .into_iter()
-                .map(|r| RemovedEdge {
-                    from_id: r.from_id,
-                    to_id: r.to_id,
-                    reason: r.reason,
+                .map(|r| {
+                    let reach_core::graph::RemovedEdge {
+                        from_id,
+                        to_id,
+                        reason,
+                    } = r;
+                    RemovedEdge {
+                        from_id,
+                        to_id,
+                        reason,
+                    }
                 })
                 .collect(),
             workspace_signature: signature.to_string(),
-            built: snap.built,
+            built,
         }
     }
 }
 
-impl Graph {
-    /// The snapshot a [`Graph`] from the wire describes, for tools that draw or compare a
-    /// served graph (`next_id` is one past the largest node id; build time and counters are
-    /// not on the wire and come back zero).
-    ///
-    /// # Errors
-    /// What is malformed: a node without a position or with an unknown origin, or an edge
-    /// naming a node the graph does not hold (removed edges may name removed nodes).
-    pub fn into_snapshot(self) -> Result<reach_core::graph::GraphSnapshot, String> {
+/// What is malformed in a [`Graph`] from the wire.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum WireError {
+    /// A node without a position.
+    #[error("graph node {node} has no position")]
+    MissingPosition {
+        /// The node's id.
+        node: u32,
+    },
+    /// A node whose origin is not one of the known values.
+    #[error("graph node {node} has origin {origin}")]
+    UnknownOrigin {
+        /// The node's id.
+        node: u32,
+        /// The value on the wire.
+        origin: i32,
+    },
+    /// An edge naming a node the graph does not hold.
+    #[error("graph edge {from} - {to} names a node the graph does not hold")]
+    DanglingEdge {
+        /// One end.
+        from: u32,
+        /// The other end.
+        to: u32,
+    },
+}
+
+/// The snapshot a [`Graph`] from the wire describes, for tools that draw or compare a served
+/// graph (`next_id` is one past the largest node id; build time and counters are not on the
+/// wire and come back zero). Removed edges may name removed nodes.
+impl TryFrom<Graph> for reach_core::graph::GraphSnapshot {
+    type Error = WireError;
+
+    fn try_from(g: Graph) -> Result<reach_core::graph::GraphSnapshot, WireError> {
         use reach_core::graph;
-        let mut nodes = Vec::with_capacity(self.nodes.len());
-        for n in self.nodes {
-            let position = n
-                .position
-                .as_ref()
-                .ok_or_else(|| format!("graph node {} has no position", n.id))?;
-            let origin = match NodeOrigin::try_from(n.origin) {
+        let Graph {
+            nodes: wire_nodes,
+            edges: wire_edges,
+            removed_edges,
+            workspace_signature: _, // checked by the caller against its own workspace
+            built,
+        } = g;
+        let mut nodes = Vec::with_capacity(wire_nodes.len());
+        for n in wire_nodes {
+            let Node {
+                id,
+                position,
+                q,
+                ik_cost,
+                origin: wire_origin,
+            } = n;
+            let position = position.ok_or(WireError::MissingPosition { node: id })?;
+            let origin = match NodeOrigin::try_from(wire_origin) {
                 Ok(NodeOrigin::Sampled) => graph::NodeOrigin::Sampled,
                 Ok(NodeOrigin::Enhanced) => graph::NodeOrigin::Enhanced,
                 Ok(NodeOrigin::Endpoint) => graph::NodeOrigin::Endpoint,
-                _ => return Err(format!("graph node {} has origin {}", n.id, n.origin)),
+                Ok(NodeOrigin::Unspecified) | Err(_) => {
+                    return Err(WireError::UnknownOrigin {
+                        node: id,
+                        origin: wire_origin,
+                    });
+                }
             };
             nodes.push(graph::Node {
-                id: n.id,
+                id,
                 position: [position.x, position.y, position.z],
-                q: n.q,
-                ik_cost: n.ik_cost,
+                q,
+                ik_cost,
                 origin,
             });
         }
         let ids: std::collections::HashSet<u32> = nodes.iter().map(|n| n.id).collect();
-        let mut edges = Vec::with_capacity(self.edges.len());
-        for e in self.edges {
-            if !ids.contains(&e.from_id) || !ids.contains(&e.to_id) {
-                return Err(format!(
-                    "graph edge {} - {} names a node the graph does not hold",
-                    e.from_id, e.to_id
-                ));
+        let mut edges = Vec::with_capacity(wire_edges.len());
+        for e in wire_edges {
+            let Edge {
+                from_id,
+                to_id,
+                cost,
+                checked,
+            } = e;
+            if !ids.contains(&from_id) || !ids.contains(&to_id) {
+                return Err(WireError::DanglingEdge {
+                    from: from_id,
+                    to: to_id,
+                });
             }
-            edges.push((
-                e.from_id,
-                e.to_id,
-                graph::Edge {
-                    cost: e.cost,
-                    checked: e.checked,
-                },
-            ));
+            edges.push((from_id, to_id, graph::Edge { cost, checked }));
         }
+        let removed = removed_edges
+            .into_iter()
+            .map(|r| {
+                let RemovedEdge {
+                    from_id,
+                    to_id,
+                    reason,
+                } = r;
+                graph::RemovedEdge {
+                    from_id,
+                    to_id,
+                    reason,
+                }
+            })
+            .collect();
         Ok(graph::GraphSnapshot {
             next_id: nodes.iter().map(|n| n.id + 1).max().unwrap_or(0),
             nodes,
             edges,
-            removed: self
-                .removed_edges
-                .into_iter()
-                .map(|r| graph::RemovedEdge {
-                    from_id: r.from_id,
-                    to_id: r.to_id,
-                    reason: r.reason,
-                })
-                .collect(),
-            built: self.built,
+            removed,
+            built,
             build_seconds: 0.0,
             counters: graph::GraphCounters::default(),
         })
@@ -301,32 +421,57 @@ impl Graph {
 
 impl From<reach_core::engine::LatencySummary> for LatencySummary {
     fn from(l: reach_core::engine::LatencySummary) -> LatencySummary {
+        let reach_core::engine::LatencySummary {
+            count,
+            p50_us,
+            p99_us,
+            max_us,
+        } = l;
         LatencySummary {
-            count: l.count,
-            p50_us: l.p50_us,
-            p99_us: l.p99_us,
-            max_us: l.max_us,
+            count,
+            p50_us,
+            p99_us,
+            max_us,
         }
     }
 }
 
 impl From<reach_core::engine::EngineStats> for Stats {
     fn from(s: reach_core::engine::EngineStats) -> Stats {
+        let reach_core::engine::EngineStats {
+            queries,
+            library_hits,
+            failures,
+            graph,
+            build_seconds,
+            nodes,
+            edges,
+            library_latency,
+            graph_latency,
+        } = s;
+        let reach_core::graph::GraphCounters {
+            queries: graph_queries,
+            edges_checked,
+            edges_removed,
+            nodes_enhanced,
+            nodes_replaced,
+            nodes_removed,
+        } = graph;
         Stats {
-            queries: s.queries,
-            library_hits: s.library_hits,
-            failures: s.failures,
-            edges_checked: s.graph.edges_checked,
-            edges_removed: s.graph.edges_removed,
-            nodes_enhanced: s.graph.nodes_enhanced,
-            nodes_replaced: s.graph.nodes_replaced,
-            nodes_removed: s.graph.nodes_removed,
-            graph_queries: s.graph.queries,
-            build_time_s: s.build_seconds,
-            node_count: u64_of(s.nodes),
-            edge_count: u64_of(s.edges),
-            library_latency: Some(s.library_latency.into()),
-            graph_latency: Some(s.graph_latency.into()),
+            queries,
+            library_hits,
+            failures,
+            edges_checked,
+            edges_removed,
+            nodes_enhanced,
+            nodes_replaced,
+            nodes_removed,
+            graph_queries,
+            build_time_s: build_seconds,
+            node_count: u64_of(nodes),
+            edge_count: u64_of(edges),
+            library_latency: Some(library_latency.into()),
+            graph_latency: Some(graph_latency.into()),
         }
     }
 }
@@ -381,19 +526,33 @@ mod tests {
         };
         let wire = Graph::from_snapshot(snap.clone(), "sig");
         let bytes = wire.encode_to_vec();
-        let back = Graph::decode(bytes.as_slice())
-            .unwrap()
-            .into_snapshot()
-            .unwrap();
+        let back =
+            reach_core::graph::GraphSnapshot::try_from(Graph::decode(bytes.as_slice()).unwrap())
+                .unwrap();
         assert_eq!(back, snap);
 
-        let mut bad = Graph::from_snapshot(snap, "sig");
+        let parse = reach_core::graph::GraphSnapshot::try_from;
+        let mut bad = Graph::from_snapshot(snap.clone(), "sig");
         bad.edges[0].to_id = 5;
-        let e = bad.into_snapshot().unwrap_err();
+        let e = parse(bad).unwrap_err();
+        assert_eq!(e, WireError::DanglingEdge { from: 0, to: 5 });
         assert!(
-            e.contains("edge 0 - 5") && e.contains("does not hold"),
-            "{e}"
+            e.to_string()
+                .contains("edge 0 - 5 names a node the graph does not hold")
         );
+        let mut bad = Graph::from_snapshot(snap.clone(), "sig");
+        bad.nodes[1].position = None;
+        let id = bad.nodes[1].id;
+        assert_eq!(parse(bad), Err(WireError::MissingPosition { node: id }));
+        for origin in [NodeOrigin::Unspecified as i32, 99] {
+            let mut bad = Graph::from_snapshot(snap.clone(), "sig");
+            bad.nodes[0].origin = origin;
+            let id = bad.nodes[0].id;
+            assert_eq!(
+                parse(bad),
+                Err(WireError::UnknownOrigin { node: id, origin })
+            );
+        }
     }
 
     #[test]
