@@ -200,6 +200,34 @@ pub fn parametrise(
 ) -> Result<Timing, String> {
     let dof = model.dof();
     let n = points.len();
+    check_input(points, dof, limits)?;
+    if n < 2 {
+        return Ok(Timing {
+            time_from_start: vec![0.0; n],
+            velocities: vec![vec![0.0; dof]; n],
+        });
+    }
+    let comps = Components::of(limits);
+    let path = Tangents::of(points, &comps)?;
+    let stop = stop_flags(n, stops);
+    let kappa = turning(&path, n, comps.velocity.len());
+    let mut cap = speed_caps(&stop, &kappa, &comps);
+    let segs = n - 1;
+    let mut x = vec![0.0; n];
+    let mut times = vec![0.0; segs];
+    for _ in 0..REPAIR_ROUNDS {
+        forward_backward(&path, &kappa, &cap, &comps, &mut x, &mut times);
+        let (lowered, worst_excess) = lower_caps(points, &stop, &times, &x, &comps, &mut cap);
+        if !lowered || worst_excess <= 1.0 + SLACK {
+            break;
+        }
+    }
+    tighten(points, &stop, &comps, &mut times);
+    Ok(timing_of(points, &stop, &times))
+}
+
+/// Points of `dof` finite values and positive, finite limits.
+fn check_input(points: &[Vec<f64>], dof: usize, limits: &MotionLimits) -> Result<(), String> {
     if let Some((i, _)) = points
         .iter()
         .enumerate()
@@ -215,38 +243,50 @@ pub fn parametrise(
     {
         return Err("every velocity and acceleration limit must be positive and finite".into());
     }
-    if n < 2 {
-        return Ok(Timing {
-            time_from_start: vec![0.0; n],
-            velocities: vec![vec![0.0; dof]; n],
-        });
-    }
-    let comps = Components::of(limits);
-    let m = comps.velocity.len();
-    let segs = n - 1;
-    // Segment tangents: raw configuration differences over ds.
-    let mut ds = vec![0.0; segs];
-    let mut tau: Vec<Vec<f64>> = Vec::with_capacity(segs);
-    let mut raw_tau: Vec<Vec<f64>> = Vec::with_capacity(segs);
-    for k in 0..segs {
-        let d: Vec<f64> = points[k + 1]
-            .iter()
-            .zip(&points[k])
-            .map(|(b, a)| b - a)
-            .collect();
-        let c = Components::split(&d);
-        let s = c
-            .iter()
-            .zip(&comps.velocity)
-            .map(|(x, v)| x.abs() / v)
-            .fold(0.0, f64::max);
-        if s <= 0.0 {
-            return Err(format!("points {k} and {} are the same", k + 1));
+    Ok(())
+}
+
+/// The path parametrised by `s`, the time at full speed: per segment its length `ds`, the
+/// limited components' tangent magnitudes `tau` and the raw configuration tangent.
+struct Tangents {
+    ds: Vec<f64>,
+    tau: Vec<Vec<f64>>,
+    raw_tau: Vec<Vec<f64>>,
+}
+
+impl Tangents {
+    /// Segment tangents: raw configuration differences over ds. Two equal consecutive points
+    /// are an error.
+    fn of(points: &[Vec<f64>], comps: &Components) -> Result<Tangents, String> {
+        let segs = points.len() - 1;
+        let mut ds = vec![0.0; segs];
+        let mut tau: Vec<Vec<f64>> = Vec::with_capacity(segs);
+        let mut raw_tau: Vec<Vec<f64>> = Vec::with_capacity(segs);
+        for k in 0..segs {
+            let d: Vec<f64> = points[k + 1]
+                .iter()
+                .zip(&points[k])
+                .map(|(b, a)| b - a)
+                .collect();
+            let c = Components::split(&d);
+            let s = c
+                .iter()
+                .zip(&comps.velocity)
+                .map(|(x, v)| x.abs() / v)
+                .fold(0.0, f64::max);
+            if s <= 0.0 {
+                return Err(format!("points {k} and {} are the same", k + 1));
+            }
+            ds[k] = s;
+            tau.push(c.iter().map(|x| x.abs() / s).collect());
+            raw_tau.push(d.iter().map(|x| x / s).collect());
         }
-        ds[k] = s;
-        tau.push(c.iter().map(|x| x.abs() / s).collect());
-        raw_tau.push(d.iter().map(|x| x / s).collect());
+        Ok(Tangents { ds, tau, raw_tau })
     }
+}
+
+/// Which of `n` points the motion stops at: the first, the last and `stops`.
+fn stop_flags(n: usize, stops: &[usize]) -> Vec<bool> {
     let mut stop = vec![false; n];
     stop[0] = true;
     stop[n - 1] = true;
@@ -255,18 +295,27 @@ pub fn parametrise(
             stop[s] = true;
         }
     }
-    // Turning at each interior point: change of tangent per unit of s.
+    stop
+}
+
+/// Turning at each interior point: change of tangent per unit of s, per component.
+fn turning(path: &Tangents, n: usize, m: usize) -> Vec<Vec<f64>> {
     let mut kappa = vec![vec![0.0; m]; n];
-    for k in 1..n - 1 {
-        let mean = 0.5 * (ds[k - 1] + ds[k]);
-        let change = component_change(&raw_tau[k - 1], &raw_tau[k]);
+    for (k, row) in kappa.iter_mut().enumerate().take(n - 1).skip(1) {
+        let mean = 0.5 * (path.ds[k - 1] + path.ds[k]);
+        let change = component_change(&path.raw_tau[k - 1], &path.raw_tau[k]);
         for (c, v) in change.iter().enumerate() {
-            kappa[k][c] = v.abs() / mean;
+            row[c] = v.abs() / mean;
         }
     }
-    // Speed caps: sdot <= 1 (the velocity limits), half of each acceleration for turning.
-    let mut cap = vec![1.0_f64; n];
-    for k in 0..n {
+    kappa
+}
+
+/// Speed caps (of sdot squared): 1 (the velocity limits), half of each acceleration for
+/// turning, 0 at a stop.
+fn speed_caps(stop: &[bool], kappa: &[Vec<f64>], comps: &Components) -> Vec<f64> {
+    let mut cap = vec![1.0_f64; stop.len()];
+    for k in 0..stop.len() {
         if stop[k] {
             cap[k] = 0.0;
             continue;
@@ -277,119 +326,148 @@ pub fn parametrise(
             }
         }
     }
-    let mut x = vec![0.0; n];
-    let mut times = vec![0.0; segs];
-    for _ in 0..REPAIR_ROUNDS {
-        // Tangential bound per segment, what turning at its two ends leaves of each limit.
-        let bound: Vec<f64> = (0..segs)
-            .map(|k| {
-                (0..m)
-                    .filter(|&c| tau[k][c] > 0.0)
-                    .map(|c| {
-                        let turning = (kappa[k][c] * cap[k]).max(kappa[k + 1][c] * cap[k + 1]);
-                        (comps.acceleration[c] - turning).max(0.5 * comps.acceleration[c])
-                            / tau[k][c]
-                    })
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
-        // Forward from rest, backward to stop.
-        x[0] = 0.0;
-        for k in 0..segs {
-            x[k + 1] = cap[k + 1].min(x[k] + 2.0 * ds[k] * bound[k]);
-        }
-        for k in (0..segs).rev() {
-            x[k] = x[k].min(x[k + 1] + 2.0 * ds[k] * bound[k]);
-        }
-        for k in 0..segs {
-            let v = x[k].sqrt() + x[k + 1].sqrt();
-            times[k] = if v > 0.0 {
-                2.0 * ds[k] / v
-            } else {
-                // Rest to rest within one segment (densify avoids it): accelerate half way.
-                2.0 * (ds[k] / bound[k]).sqrt()
-            };
-        }
-        // Finite-difference accelerations as a linear-in-time controller sees them.
-        let mut worst_excess = 1.0_f64;
-        let vel = |k: usize| -> Vec<f64> {
-            let d: Vec<f64> = points[k + 1]
-                .iter()
-                .zip(&points[k])
-                .map(|(b, a)| (b - a) / times[k])
-                .collect();
-            d
-        };
-        let mut lowered = false;
-        for k in 0..n {
-            // Velocities before and after point k (zero at a stop's outer side).
-            let before = if k > 0 && !stop[k] {
-                Some(vel(k - 1))
-            } else {
-                None
-            };
-            let after = if k < segs && !stop[k] {
-                Some(vel(k))
-            } else {
-                None
-            };
-            let excess = match (before, after) {
-                (Some(a), Some(b)) => {
-                    let dt = 0.5 * (times[k - 1] + times[k]);
-                    accel_excess(&component_change(&a, &b), dt, &comps.acceleration)
-                }
-                _ => 0.0,
-            };
-            // Into and out of a stop: from the segment's velocity to rest over half of it.
-            let mut stop_excess: f64 = 0.0;
-            if stop[k] {
-                if k > 0 {
-                    let v = vel(k - 1);
-                    let zero = vec![0.0; dof];
-                    stop_excess = stop_excess.max(accel_excess(
-                        &component_change(&v, &zero),
-                        0.5 * times[k - 1],
-                        &comps.acceleration,
-                    ));
-                    if stop_excess > 1.0 + SLACK {
-                        cap[k - 1] = cap[k - 1].min(x[k - 1] / (OVERSHOOT * stop_excess));
-                        lowered = true;
-                    }
-                }
-                if k < segs {
-                    let v = vel(k);
-                    let zero = vec![0.0; dof];
-                    let e = accel_excess(
-                        &component_change(&zero, &v),
-                        0.5 * times[k],
-                        &comps.acceleration,
-                    );
-                    if e > 1.0 + SLACK {
-                        cap[k + 1] = cap[k + 1].min(x[k + 1] / (OVERSHOOT * e));
-                        lowered = true;
-                    }
-                    stop_excess = stop_excess.max(e);
-                }
-            }
-            if excess > 1.0 + SLACK {
-                // The jump between the two segments depends on the speeds at both of their
-                // ends: all three come down together.
-                for i in k.saturating_sub(1)..=(k + 1).min(n - 1) {
-                    cap[i] = cap[i].min(x[i] / (OVERSHOOT * excess));
-                }
-                lowered = true;
-            }
-            worst_excess = worst_excess.max(excess).max(stop_excess);
-        }
-        if !lowered || worst_excess <= 1.0 + SLACK {
-            break;
-        }
+    cap
+}
+
+/// One time law under the caps: per segment the tangential acceleration that turning at its
+/// two ends leaves of each limit, forward from rest and backward to stop over `x` (sdot
+/// squared at each point), then each segment's time.
+fn forward_backward(
+    path: &Tangents,
+    kappa: &[Vec<f64>],
+    cap: &[f64],
+    comps: &Components,
+    x: &mut [f64],
+    times: &mut [f64],
+) {
+    let segs = times.len();
+    let m = comps.velocity.len();
+    let (ds, tau) = (&path.ds, &path.tau);
+    let bound: Vec<f64> = (0..segs)
+        .map(|k| {
+            (0..m)
+                .filter(|&c| tau[k][c] > 0.0)
+                .map(|c| {
+                    let turning = (kappa[k][c] * cap[k]).max(kappa[k + 1][c] * cap[k + 1]);
+                    (comps.acceleration[c] - turning).max(0.5 * comps.acceleration[c]) / tau[k][c]
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    x[0] = 0.0;
+    for k in 0..segs {
+        x[k + 1] = cap[k + 1].min(x[k] + 2.0 * ds[k] * bound[k]);
     }
-    tighten(points, &stop, &comps, &mut times);
+    for k in (0..segs).rev() {
+        x[k] = x[k].min(x[k + 1] + 2.0 * ds[k] * bound[k]);
+    }
+    for k in 0..segs {
+        let v = x[k].sqrt() + x[k + 1].sqrt();
+        times[k] = if v > 0.0 {
+            2.0 * ds[k] / v
+        } else {
+            // Rest to rest within one segment (densify avoids it): accelerate half way.
+            2.0 * (ds[k] / bound[k]).sqrt()
+        };
+    }
+}
+
+/// The finite-difference accelerations a linear-in-time controller sees under `times`; where
+/// one is over its limit the caps at and round that point come down. Returns whether any cap
+/// came down and the worst excess (1 = at the limit).
+fn lower_caps(
+    points: &[Vec<f64>],
+    stop: &[bool],
+    times: &[f64],
+    x: &[f64],
+    comps: &Components,
+    cap: &mut [f64],
+) -> (bool, f64) {
+    let n = points.len();
+    let segs = n - 1;
+    let dof = points[0].len();
+    let mut worst_excess = 1.0_f64;
+    let vel = |k: usize| -> Vec<f64> {
+        let d: Vec<f64> = points[k + 1]
+            .iter()
+            .zip(&points[k])
+            .map(|(b, a)| (b - a) / times[k])
+            .collect();
+        d
+    };
+    let mut lowered = false;
+    for k in 0..n {
+        // Velocities before and after point k (zero at a stop's outer side).
+        let before = if k > 0 && !stop[k] {
+            Some(vel(k - 1))
+        } else {
+            None
+        };
+        let after = if k < segs && !stop[k] {
+            Some(vel(k))
+        } else {
+            None
+        };
+        let excess = match (before, after) {
+            (Some(a), Some(b)) => {
+                let dt = 0.5 * (times[k - 1] + times[k]);
+                accel_excess(&component_change(&a, &b), dt, &comps.acceleration)
+            }
+            _ => 0.0,
+        };
+        // Into and out of a stop: from the segment's velocity to rest over half of it.
+        let mut stop_excess: f64 = 0.0;
+        if stop[k] {
+            if k > 0 {
+                let v = vel(k - 1);
+                let zero = vec![0.0; dof];
+                stop_excess = stop_excess.max(accel_excess(
+                    &component_change(&v, &zero),
+                    0.5 * times[k - 1],
+                    &comps.acceleration,
+                ));
+                if stop_excess > 1.0 + SLACK {
+                    cap[k - 1] = cap[k - 1].min(x[k - 1] / (OVERSHOOT * stop_excess));
+                    lowered = true;
+                }
+            }
+            if k < segs {
+                let v = vel(k);
+                let zero = vec![0.0; dof];
+                let e = accel_excess(
+                    &component_change(&zero, &v),
+                    0.5 * times[k],
+                    &comps.acceleration,
+                );
+                if e > 1.0 + SLACK {
+                    cap[k + 1] = cap[k + 1].min(x[k + 1] / (OVERSHOOT * e));
+                    lowered = true;
+                }
+                stop_excess = stop_excess.max(e);
+            }
+        }
+        if excess > 1.0 + SLACK {
+            // The jump between the two segments depends on the speeds at both of their
+            // ends: all three come down together.
+            for i in k.saturating_sub(1)..=(k + 1).min(n - 1) {
+                cap[i] = cap[i].min(x[i] / (OVERSHOOT * excess));
+            }
+            lowered = true;
+        }
+        worst_excess = worst_excess.max(excess).max(stop_excess);
+    }
+    (lowered, worst_excess)
+}
+
+/// The timing of `points` under segment `times`: time from start, and central-difference
+/// velocities (zero at stops).
+fn timing_of(points: &[Vec<f64>], stop: &[bool], times: &[f64]) -> Timing {
+    let n = points.len();
+    let dof = points[0].len();
     let mut time_from_start = Vec::with_capacity(n);
     let mut t = 0.0;
     time_from_start.push(0.0);
-    for dt in &times {
+    for dt in times {
         t += dt;
         time_from_start.push(t);
     }
@@ -407,10 +485,10 @@ pub fn parametrise(
             }
         })
         .collect();
-    Ok(Timing {
+    Timing {
         time_from_start,
         velocities,
-    })
+    }
 }
 
 /// Sweeps of [`tighten`] at most.

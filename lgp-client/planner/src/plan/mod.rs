@@ -348,22 +348,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         trajectory: None,
         metrics: Metrics::default(),
         failure: None,
-        initial_objects: task
-            .scene
-            .objects
-            .iter()
-            .map(|o| {
-                let p = o.world_from_object.translation.vector;
-                let x = o.world_from_object.rotation * nalgebra::Vector3::x();
-                FinalObject {
-                    name: o.name.clone(),
-                    position: [p.x, p.y, p.z],
-                    yaw: x.y.atan2(x.x),
-                    support: o.on.clone(),
-                    in_drawer: false,
-                }
-            })
-            .collect(),
+        initial_objects: initial_objects(task),
         final_objects: Vec::new(),
         report: None,
     };
@@ -460,9 +445,10 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         );
         let realise_with = if after_detour { None } else { oracle };
         let ctx = realise::Ctx::new(task, &candidate, &q0, realise_with, options, deadline);
-        match ctx.and_then(|ctx| realise::candidate(&ctx, &mut geo)) {
+        let step = match ctx.and_then(|ctx| realise::candidate(&ctx, &mut geo)) {
             Ok(done) => {
                 verified += 1;
+                let detour = done.detour;
                 let cost = done.cost;
                 let better = best.as_ref().is_none_or(|b| cost < b.cost);
                 tracing::info!(candidate = tried, cost, better, "candidate verified");
@@ -474,29 +460,7 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                         report: done.report,
                     });
                 }
-                let within = options.anytime.is_some_and(|budget| t0.elapsed() < budget);
-                if within {
-                    continue;
-                }
-                if options.anytime.is_some() {
-                    stopped = Stopped::AnytimeBudget;
-                    break;
-                }
-                if done.detour && !after_detour {
-                    after_detour = true;
-                    tracing::info!(
-                        candidate = tried,
-                        "the plan drives a graph detour; trying the next action order with \
-                         straight lines"
-                    );
-                    continue;
-                }
-                stopped = if after_detour {
-                    Stopped::AfterDetour
-                } else {
-                    Stopped::FirstVerified
-                };
-                break;
+                after_verified(options, t0, detour, &mut after_detour, tried)
             }
             Err(boxed) => {
                 let rejected = *boxed;
@@ -506,36 +470,122 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
                     rejected.failure.reason,
                     rejected.failure.level
                 );
-                let timeout = rejected.failure.level == FailureLevel::Timeout;
+                let stop = after_rejected(&rejected, options, t0, after_detour, best.is_some());
                 if best.is_none() {
-                    out.actions = actions;
-                    out.failure = Some(rejected.failure);
-                    out.trajectory = rejected.trajectory;
-                    out.report = rejected.report;
-                    out.status = if timeout {
-                        PlanStatus::Timeout
-                    } else {
-                        PlanStatus::BudgetExhausted
-                    };
+                    keep_rejected(&mut out, actions, rejected);
                 }
-                if timeout {
-                    stopped = Stopped::Timeout;
-                    break;
-                }
-                if after_detour {
-                    stopped = Stopped::AfterDetour;
-                    break;
-                }
-                if options
-                    .anytime
-                    .is_some_and(|budget| best.is_some() && t0.elapsed() >= budget)
-                {
-                    stopped = Stopped::AnytimeBudget;
-                    break;
-                }
+                stop
             }
+        };
+        if let Some(why) = step {
+            stopped = why;
+            break;
         }
     }
+    record_outcome(&mut out, best, options);
+    out.metrics.candidates_tried = tried;
+    out.metrics.verified_candidates = verified;
+    out.metrics.stopped = stopped;
+    out.metrics.search_s = search_s;
+    out.metrics.keyframes_s = geo.keyframes_s;
+    out.metrics.path_s = geo.path_s;
+    out.metrics.verify_s = geo.verify_s;
+    out.metrics.waypoint_queries = geo.waypoint_queries;
+    out.metrics.restarts = geo.restarts;
+    out.metrics.straight_phases = geo.straight_phases;
+    out.metrics.path_optimisations = geo.path_optimisations;
+    out.metrics.expanded = search.stats.expanded;
+    finish(out, t0, Some(search.stats))
+}
+
+/// Where the scene's objects stand before the plan.
+fn initial_objects(task: &Task) -> Vec<FinalObject> {
+    task.scene
+        .objects
+        .iter()
+        .map(|o| {
+            let p = o.world_from_object.translation.vector;
+            let x = o.world_from_object.rotation * nalgebra::Vector3::x();
+            FinalObject {
+                name: o.name.clone(),
+                position: [p.x, p.y, p.z],
+                yaw: x.y.atan2(x.x),
+                support: o.on.clone(),
+                in_drawer: false,
+            }
+        })
+        .collect()
+}
+
+/// After candidate `tried` verified: whether the loop stops, and why (`None`: on to the next
+/// candidate). With `--anytime` it goes on while the budget lasts; a plan that drives a graph
+/// detour is followed by one more order realised from straight lines (`after_detour`).
+fn after_verified(
+    options: &PlanOptions,
+    t0: Instant,
+    detour: bool,
+    after_detour: &mut bool,
+    tried: usize,
+) -> Option<Stopped> {
+    let within = options.anytime.is_some_and(|budget| t0.elapsed() < budget);
+    if within {
+        return None;
+    }
+    if options.anytime.is_some() {
+        return Some(Stopped::AnytimeBudget);
+    }
+    if detour && !*after_detour {
+        *after_detour = true;
+        tracing::info!(
+            candidate = tried,
+            "the plan drives a graph detour; trying the next action order with straight lines"
+        );
+        return None;
+    }
+    Some(if *after_detour {
+        Stopped::AfterDetour
+    } else {
+        Stopped::FirstVerified
+    })
+}
+
+/// After a candidate was rejected: whether the loop stops, and why (`None`: on to the next).
+fn after_rejected(
+    rejected: &realise::Rejected,
+    options: &PlanOptions,
+    t0: Instant,
+    after_detour: bool,
+    have_plan: bool,
+) -> Option<Stopped> {
+    if rejected.failure.level == FailureLevel::Timeout {
+        return Some(Stopped::Timeout);
+    }
+    if after_detour {
+        return Some(Stopped::AfterDetour);
+    }
+    let spent = options
+        .anytime
+        .is_some_and(|budget| have_plan && t0.elapsed() >= budget);
+    spent.then_some(Stopped::AnytimeBudget)
+}
+
+/// With no verified plan yet, the rejected candidate is what plan.json shows: its
+/// actions, failure, trajectory and report.
+fn keep_rejected(out: &mut Plan, actions: Vec<PlanAction>, rejected: realise::Rejected) {
+    out.status = if rejected.failure.level == FailureLevel::Timeout {
+        PlanStatus::Timeout
+    } else {
+        PlanStatus::BudgetExhausted
+    };
+    out.actions = actions;
+    out.failure = Some(rejected.failure);
+    out.trajectory = rejected.trajectory;
+    out.report = rejected.report;
+}
+
+/// The best verified plan, if any, becomes the outcome; otherwise the failure stands, or, when
+/// the loop ran out of candidates without one, says so.
+fn record_outcome(out: &mut Plan, best: Option<Verified>, options: &PlanOptions) {
     if let Some(b) = best {
         out.status = PlanStatus::Solved;
         out.success = true;
@@ -556,19 +606,6 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
             ),
         ));
     }
-    out.metrics.candidates_tried = tried;
-    out.metrics.verified_candidates = verified;
-    out.metrics.stopped = stopped;
-    out.metrics.search_s = search_s;
-    out.metrics.keyframes_s = geo.keyframes_s;
-    out.metrics.path_s = geo.path_s;
-    out.metrics.verify_s = geo.verify_s;
-    out.metrics.waypoint_queries = geo.waypoint_queries;
-    out.metrics.restarts = geo.restarts;
-    out.metrics.straight_phases = geo.straight_phases;
-    out.metrics.path_optimisations = geo.path_optimisations;
-    out.metrics.expanded = search.stats.expanded;
-    finish(out, t0, Some(search.stats))
 }
 
 /// `options` with the optimisers bounded by `deadline` too.
