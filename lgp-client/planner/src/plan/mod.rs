@@ -384,11 +384,8 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
     let map = || map.get_or_init(|| drive::task_map(task));
     while tried < options.max_candidates {
         if deadline.is_some_and(|d| Instant::now() >= d) {
-            if best.is_none() {
-                out.status = PlanStatus::Timeout;
-                out.failure = Some(timed_out(options, tried));
-            }
-            stopped = Stopped::Timeout;
+            let timeout = Some(SearchError::Deadline);
+            stopped = search_ended(&mut out, timeout, &search, options, best.is_some(), tried);
             break;
         }
         let t_search = Instant::now();
@@ -402,32 +399,9 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         search_s += t_search.elapsed().as_secs_f64();
         let candidate = match next {
             Ok(Some(c)) => c,
-            Ok(None) => {
-                if out.failure.is_none() {
-                    out.status = if search.exhausted_budget() {
-                        PlanStatus::BudgetExhausted
-                    } else {
-                        PlanStatus::Infeasible
-                    };
-                    out.failure = Some(no_sequence(&search, options));
-                }
-                stopped = Stopped::NoMoreSequences;
-                break;
-            }
-            Err(SearchError::Deadline) => {
-                if best.is_none() {
-                    out.status = PlanStatus::Timeout;
-                    out.failure = Some(timed_out(options, tried));
-                }
-                stopped = Stopped::Timeout;
-                break;
-            }
-            Err(e) => {
-                if best.is_none() {
-                    out.status = PlanStatus::InvalidInput;
-                    out.failure = Some(Failure::new(FailureLevel::Input, None, e.to_string()));
-                }
-                stopped = Stopped::InvalidInput;
+            ended => {
+                let error = ended.err();
+                stopped = search_ended(&mut out, error, &search, options, best.is_some(), tried);
                 break;
             }
         };
@@ -483,19 +457,60 @@ pub fn plan(task: &Task, oracle: Option<&dyn ReachOracle>, options: &PlanOptions
         }
     }
     record_outcome(&mut out, best, options);
-    out.metrics.candidates_tried = tried;
-    out.metrics.verified_candidates = verified;
-    out.metrics.stopped = stopped;
-    out.metrics.search_s = search_s;
-    out.metrics.keyframes_s = geo.keyframes_s;
-    out.metrics.path_s = geo.path_s;
-    out.metrics.verify_s = geo.verify_s;
-    out.metrics.waypoint_queries = geo.waypoint_queries;
-    out.metrics.restarts = geo.restarts;
-    out.metrics.straight_phases = geo.straight_phases;
-    out.metrics.path_optimisations = geo.path_optimisations;
-    out.metrics.expanded = search.stats.expanded;
+    let m = &mut out.metrics;
+    m.candidates_tried = tried;
+    m.verified_candidates = verified;
+    m.stopped = stopped;
+    m.search_s = search_s;
+    m.keyframes_s = geo.keyframes_s;
+    m.path_s = geo.path_s;
+    m.verify_s = geo.verify_s;
+    m.waypoint_queries = geo.waypoint_queries;
+    m.restarts = geo.restarts;
+    m.straight_phases = geo.straight_phases;
+    m.path_optimisations = geo.path_optimisations;
+    m.expanded = search.stats.expanded;
     finish(out, t0, Some(search.stats))
+}
+
+/// The search handed out no candidate: `error` is why (`None`: no sequence is left). Unless a
+/// plan is already in hand (or, for an exhausted search, a failure already stands), the
+/// outcome says so. Returns what ended the loop.
+fn search_ended(
+    out: &mut Plan,
+    error: Option<SearchError>,
+    search: &Search<'_>,
+    options: &PlanOptions,
+    have_plan: bool,
+    tried: usize,
+) -> Stopped {
+    match error {
+        None => {
+            if out.failure.is_none() {
+                out.status = if search.exhausted_budget() {
+                    PlanStatus::BudgetExhausted
+                } else {
+                    PlanStatus::Infeasible
+                };
+                out.failure = Some(no_sequence(search, options));
+            }
+            Stopped::NoMoreSequences
+        }
+        Some(SearchError::Deadline) => {
+            if !have_plan {
+                out.status = PlanStatus::Timeout;
+                out.failure = Some(timed_out(options, tried));
+            }
+            Stopped::Timeout
+        }
+        Some(e) => {
+            if !have_plan {
+                out.status = PlanStatus::InvalidInput;
+                out.failure = Some(Failure::new(FailureLevel::Input, None, e.to_string()));
+            }
+            Stopped::InvalidInput
+        }
+    }
 }
 
 /// Where the scene's objects stand before the plan.
