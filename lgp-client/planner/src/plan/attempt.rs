@@ -439,55 +439,10 @@ fn solve_path(
         ctx.check_deadline()?;
         t_path = Instant::now();
     }
-    let mut state = FkState::new(model);
-    let mut ee_at = |q: &[f64]| {
-        state.update(model, q);
-        state.ee_position(model)
-    };
-    let mut detour_pieces = Vec::new();
     if let (Ok(results), Some(_)) = (&mut solved, ctx.oracle) {
-        for (p, r) in results.iter().enumerate() {
-            if r.is_ok() || problem.phases[p].fixed {
-                continue;
-            }
-            let k = pieces[p].action;
-            let from_q = if p == 0 {
-                ctx.q0.to_vec()
-            } else {
-                problem.keyframes[p - 1].clone()
-            };
-            // Where the piece's ends are keyframes, their targets; else where the hand is.
-            let from_ee = match p.checked_sub(1) {
-                None => ctx.ee0,
-                Some(j) if pieces[j].at_keyframe => c.targets[pieces[j].action],
-                Some(_) => ee_at(&from_q),
-            };
-            let to_ee = if pieces[p].at_keyframe {
-                c.targets[k]
-            } else {
-                ee_at(&problem.keyframes[p])
-            };
-            let waypoints = waypoints::graph_waypoints(
-                task,
-                ctx.oracle,
-                &problem.phases[p].geometry,
-                (&from_q, &problem.keyframes[p]),
-                (&from_ee, &to_ee),
-                &SegmentOptions {
-                    // As the optimiser checks its own paths.
-                    max_step_m: ctx.options.optim.check_linear,
-                    max_step_rad: ctx.options.optim.check_angular,
-                },
-                stats,
-            );
-            if !waypoints.is_empty() {
-                problem.phases[p].waypoints = waypoints;
-                detour_pieces.push(p);
-                if !detours.contains(&k) {
-                    detours.push(k);
-                }
-            }
-        }
+        let failed: Vec<bool> = results.iter().map(Result::is_err).collect();
+        let detour_pieces =
+            detour_waypoints(ctx, stats, pieces, &mut problem, &failed, &mut detours);
         if !detour_pieces.is_empty() {
             tracing::info!(
                 ?detours,
@@ -516,7 +471,7 @@ fn solve_path(
         Ok(optim::assemble_path(model, &problem.start, phases))
     });
     stats.path_s += t_path.elapsed().as_secs_f64();
-    let mut trajectory = solved.map_err(|e| match &e {
+    let trajectory = solved.map_err(|e| match &e {
         // The optimiser counts pieces; say which action's phase.
         optim::OptimFailure::Phase {
             phase,
@@ -537,9 +492,84 @@ fn solve_path(
     })?;
     // The optimiser's cost of its path, piece by piece (each piece is one of its phases).
     let cost = optim::path_cost(model, &trajectory, &ctx.options.optim);
-    // One phase per action: where each action's first piece starts.
+    let trajectory = phases_per_action(trajectory, pieces, ctx.steps.len());
+    Ok(PathOutcome::Solved(SolvedPath {
+        trajectory,
+        cost,
+        detours,
+        stance_tried,
+    }))
+}
+
+/// The graph's waypoints for each free piece that `failed` from its straight line: between its
+/// two ends (where they are keyframes, their targets; else where the hand is), checked as the
+/// optimiser checks its own paths. Pieces with waypoints get them in `problem`; their actions
+/// are added to `detours`. Returns the pieces to solve again.
+fn detour_waypoints(
+    ctx: &Ctx<'_>,
+    stats: &mut GeometricStats,
+    pieces: &[Piece],
+    problem: &mut PathProblem<'_>,
+    failed: &[bool],
+    detours: &mut Vec<usize>,
+) -> Vec<usize> {
+    let task = ctx.task;
+    let c = ctx.candidate;
+    let model = task.workspace.model();
+    let mut state = FkState::new(model);
+    let mut ee_at = |q: &[f64]| {
+        state.update(model, q);
+        state.ee_position(model)
+    };
+    let mut detour_pieces = Vec::new();
+    for (p, &failed) in failed.iter().enumerate() {
+        if !failed || problem.phases[p].fixed {
+            continue;
+        }
+        let k = pieces[p].action;
+        let from_q = if p == 0 {
+            ctx.q0.to_vec()
+        } else {
+            problem.keyframes[p - 1].clone()
+        };
+        let from_ee = match p.checked_sub(1) {
+            None => ctx.ee0,
+            Some(j) if pieces[j].at_keyframe => c.targets[pieces[j].action],
+            Some(_) => ee_at(&from_q),
+        };
+        let to_ee = if pieces[p].at_keyframe {
+            c.targets[k]
+        } else {
+            ee_at(&problem.keyframes[p])
+        };
+        let waypoints = waypoints::graph_waypoints(
+            task,
+            ctx.oracle,
+            &problem.phases[p].geometry,
+            (&from_q, &problem.keyframes[p]),
+            (&from_ee, &to_ee),
+            &SegmentOptions {
+                max_step_m: ctx.options.optim.check_linear,
+                max_step_rad: ctx.options.optim.check_angular,
+            },
+            stats,
+        );
+        if !waypoints.is_empty() {
+            problem.phases[p].waypoints = waypoints;
+            detour_pieces.push(p);
+            if !detours.contains(&k) {
+                detours.push(k);
+            }
+        }
+    }
+    detour_pieces
+}
+
+/// `trajectory`'s phases, one per piece, as one per action: where each action's first piece
+/// starts.
+fn phases_per_action(mut trajectory: Trajectory, pieces: &[Piece], actions: usize) -> Trajectory {
     let starts = trajectory.phase_starts.clone();
-    trajectory.phase_starts = (0..ctx.steps.len())
+    trajectory.phase_starts = (0..actions)
         .map(|k| {
             pieces
                 .iter()
@@ -548,12 +578,7 @@ fn solve_path(
                 .unwrap_or(0)
         })
         .collect();
-    Ok(PathOutcome::Solved(SolvedPath {
-        trajectory,
-        cost,
-        detours,
-        stance_tried,
-    }))
+    trajectory
 }
 
 /// Step 5: the independent verifier, which rebuilds the worlds from the task, the actions and

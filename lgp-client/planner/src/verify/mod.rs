@@ -388,9 +388,22 @@ fn executable(
     options: &VerifyOptions,
     rec: &mut Recorder,
 ) {
+    continuity(model, traj, options, rec);
+    timing(model, traj, options, rec);
+    accelerations(model, traj, options, rec);
+    gripper_events(steps, traj, task, rec);
+}
+
+/// The phase that point `i` of `traj` belongs to.
+fn phase_of(traj: &Trajectory, i: usize) -> usize {
+    traj.phase_starts.iter().rposition(|&s| s <= i).unwrap_or(0)
+}
+
+/// Consecutive points at most [`VerifyOptions::max_point_step_m`] of base or prismatic travel
+/// and [`VerifyOptions::max_point_step_rad`] of any angle apart (a wrapped yaw named as such).
+fn continuity(model: &RobotModel, traj: &Trajectory, options: &VerifyOptions, rec: &mut Recorder) {
     let limits = model.limits();
-    let phase_of = |i: usize| traj.phase_starts.iter().rposition(|&s| s <= i).unwrap_or(0);
-    // Continuity.
+    let phase_of = |i: usize| phase_of(traj, i);
     for (i, w) in traj.points.windows(2).enumerate() {
         let base = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
         let mut worst: Option<String> = None;
@@ -435,7 +448,12 @@ fn executable(
             );
         }
     }
-    // Timing.
+}
+
+/// One time per point, from 0 and increasing, and every segment's velocities within the
+/// limits plus [`VerifyOptions::velocity_tolerance`].
+fn timing(model: &RobotModel, traj: &Trajectory, options: &VerifyOptions, rec: &mut Recorder) {
+    let phase_of = |i: usize| phase_of(traj, i);
     let times = &traj.time_from_start;
     if times.len() != traj.points.len() {
         rec.issue(
@@ -510,8 +528,10 @@ fn executable(
             }
         }
     }
-    accelerations(model, traj, options, rec);
-    // Gripper events, when the trajectory gives them.
+}
+
+/// The trajectory's gripper events, when it gives them, are the ones its actions mean.
+fn gripper_events(steps: &[Step<'_>], traj: &Trajectory, task: &Task, rec: &mut Recorder) {
     if !traj.events.is_empty() {
         let knob = task
             .scene
