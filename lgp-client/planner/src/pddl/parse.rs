@@ -893,10 +893,40 @@ pub(super) fn problem(text: &str, origin: &str, domain: &Domain) -> Result<Probl
             }
         }
     }
-
     let Some(dom_e) = dom_sec else {
         return Err(cx.err(head_pos, "missing `(:domain NAME)` section"));
     };
+    let dname = problem_domain(cx, dom_e, domain)?;
+    if let Some(r) = reqs {
+        requirements(cx, &cx.list(r, "a section")?[1..])?;
+    }
+    let types = Types {
+        parent: domain.types.clone(),
+    };
+    let (names, objects) = problem_objects(cx, objs_sec, domain, &types)?;
+    let preds: HashMap<String, Predicate> = domain
+        .predicates
+        .iter()
+        .map(|p| (p.name.clone(), p.clone()))
+        .collect();
+    let init = problem_init(cx, init_sec, &names, &preds, &types)?;
+    let Some(g) = goal_sec else {
+        return Err(cx.err(head_pos, "missing `(:goal ...)` section"));
+    };
+    let goal = problem_goal(cx, g, &names, &preds, &types)?;
+    Ok(Problem {
+        name: name.to_string(),
+        origin: origin.to_string(),
+        pos: dom_e.pos(),
+        domain: dname.to_string(),
+        objects,
+        init,
+        goal,
+    })
+}
+
+/// The `(:domain NAME)` section: one name, the given domain's.
+fn problem_domain<'e>(cx: Cx<'_>, dom_e: &'e SExpr, domain: &Domain) -> Result<&'e str, PddlError> {
     let dom_items = cx.list(dom_e, "`(:domain NAME)`")?;
     let dname = cx.name(
         dom_items.get(1),
@@ -921,13 +951,19 @@ pub(super) fn problem(text: &str, origin: &str, domain: &Domain) -> Result<Probl
             ),
         ));
     }
-    if let Some(r) = reqs {
-        requirements(cx, &cx.list(r, "a section")?[1..])?;
-    }
+    Ok(dname)
+}
 
-    let types = Types {
-        parent: domain.types.clone(),
-    };
+/// The `:objects` section over the domain's constants: each object once, typed with a known
+/// type (a constant repeated with its own type is harmless). Returns every name's type and
+/// the problem's own objects.
+#[allow(clippy::type_complexity)]
+fn problem_objects(
+    cx: Cx<'_>,
+    objs_sec: Option<&SExpr>,
+    domain: &Domain,
+    types: &Types,
+) -> Result<(HashMap<String, String>, Vec<(String, String)>), PddlError> {
     let mut names: HashMap<String, String> = domain.constants.iter().cloned().collect();
     let mut objects = Vec::new();
     if let Some(o) = objs_sec {
@@ -953,18 +989,24 @@ pub(super) fn problem(text: &str, origin: &str, domain: &Domain) -> Result<Probl
         }
     }
 
-    let preds: HashMap<String, Predicate> = domain
-        .predicates
-        .iter()
-        .map(|p| (p.name.clone(), p.clone()))
-        .collect();
+    Ok((names, objects))
+}
 
+/// The `:init` section: true ground facts only (closed world; no numeric fluents or timed
+/// literals).
+fn problem_init(
+    cx: Cx<'_>,
+    init_sec: Option<&SExpr>,
+    names: &HashMap<String, String>,
+    preds: &HashMap<String, Predicate>,
+    types: &Types,
+) -> Result<State, PddlError> {
     let mut init = State::new();
     if let Some(i) = init_sec {
         let scope = Scope {
             context: ":init",
             vars: HashMap::new(),
-            names: &names,
+            names,
             in_problem: true,
         };
         for f in &cx.list(i, "a section")?[1..] {
@@ -983,13 +1025,21 @@ pub(super) fn problem(text: &str, origin: &str, domain: &Domain) -> Result<Probl
                 }
                 _ => {}
             }
-            init.insert(ground_atom(atom(cx, &preds, &types, f, &scope)?));
+            init.insert(ground_atom(atom(cx, preds, types, f, &scope)?));
         }
     }
 
-    let Some(g) = goal_sec else {
-        return Err(cx.err(head_pos, "missing `(:goal ...)` section"));
-    };
+    Ok(init)
+}
+
+/// The `:goal` section: one formula of positive and negative ground literals.
+fn problem_goal(
+    cx: Cx<'_>,
+    g: &SExpr,
+    names: &HashMap<String, String>,
+    preds: &HashMap<String, Predicate>,
+    types: &Types,
+) -> Result<Goal, PddlError> {
     let goal_items = cx.list(g, "a section")?;
     let goal_e = match &goal_items[1..] {
         [one] => one,
@@ -1003,11 +1053,11 @@ pub(super) fn problem(text: &str, origin: &str, domain: &Domain) -> Result<Probl
     let scope = Scope {
         context: ":goal",
         vars: HashMap::new(),
-        names: &names,
+        names,
         in_problem: true,
     };
     let mut lits = Vec::new();
-    precondition_formula(cx, &preds, &types, goal_e, &scope, &mut lits)?;
+    precondition_formula(cx, preds, types, goal_e, &scope, &mut lits)?;
     let mut goal = Goal::default();
     for l in lits {
         match l {
@@ -1019,15 +1069,7 @@ pub(super) fn problem(text: &str, origin: &str, domain: &Domain) -> Result<Probl
         }
     }
 
-    Ok(Problem {
-        name: name.to_string(),
-        origin: origin.to_string(),
-        pos: dom_e.pos(),
-        domain: dname.to_string(),
-        objects,
-        init,
-        goal,
-    })
+    Ok(goal)
 }
 
 /// An atom whose terms are all objects (as `atom` produces in a problem scope).
