@@ -584,8 +584,7 @@ fn short(s: &str) -> String {
 }
 
 fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
-    use anyhow::Context;
-    use lgp::plan::{PlanOptions, plan};
+    use lgp::plan::plan;
     use lgp::search::Mode;
     use lgp::task::Task;
 
@@ -613,6 +612,24 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     );
     let oracle =
         ReachSource::open(&task.workspace, a.server.as_deref(), a.db.as_deref())?.oracle()?;
+    let options = plan_options(a, mode)?;
+    let result = plan(&task, Some(oracle.as_ref() as &dyn ReachOracle), &options);
+    let json_path = write_plan_files(a, &task, &result, mode)?;
+    print_outcome(a, &result, t0);
+    if result.success {
+        Ok(())
+    } else {
+        Err(Negative(format!(
+            "no verified plan ({}): {} says why",
+            result.status.as_str(),
+            json_path.display()
+        ))
+        .into())
+    }
+}
+
+/// The planner's options from `lgp plan`'s flags.
+fn plan_options(a: &PlanArgs, mode: lgp::search::Mode) -> anyhow::Result<lgp::plan::PlanOptions> {
     let anytime = match a.anytime {
         None => None,
         Some(s) if s.is_finite() && s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
@@ -623,17 +640,27 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         Some(s) if s.is_finite() && s > 0.0 => Some(std::time::Duration::from_secs_f64(s)),
         Some(s) => anyhow::bail!("--timeout must be a positive number of seconds, got {s}"),
     };
-    let options = PlanOptions {
+    Ok(lgp::plan::PlanOptions {
         mode,
         anytime,
         timeout,
-        ..PlanOptions::default()
-    };
-    let result = plan(&task, Some(oracle.as_ref() as &dyn ReachOracle), &options);
+        ..lgp::plan::PlanOptions::default()
+    })
+}
+
+/// Writes plan.json, plan.svg and (for a plan with a trajectory) trajectory.csv into `--out`,
+/// and says so. Returns plan.json's path.
+fn write_plan_files(
+    a: &PlanArgs,
+    task: &lgp::task::Task,
+    result: &lgp::plan::Plan,
+    mode: lgp::search::Mode,
+) -> anyhow::Result<std::path::PathBuf> {
+    use anyhow::Context;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("cannot create the output folder {}", a.out.display()))?;
     let json_path = a.out.join("plan.json");
-    let mut doc = serde_json::to_value(&result)?;
+    let mut doc = serde_json::to_value(result)?;
     if let Some(traj) = &result.trajectory
         && let Some(obj) = doc.as_object_mut()
     {
@@ -644,7 +671,7 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     let svg_path = a.out.join("plan.svg");
     let empty = lgp::trajectory::Trajectory {
         joint_names: task.workspace.model().joint_names().to_vec(),
-        points: vec![lgp::plan::start_configuration(&task)],
+        points: vec![lgp::plan::start_configuration(task)],
         phase_starts: vec![0],
         ..Default::default()
     };
@@ -658,6 +685,38 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
     );
     lgp_tools::svg::write_plan_svg(&svg_path, &task.scene, traj, result.report.as_ref(), &title)
         .with_context(|| format!("cannot write {}", svg_path.display()))?;
+    // The executable trajectory for simulators and scripts (time, then one column per joint).
+    let csv_path = a.out.join("trajectory.csv");
+    let wrote_csv = match result.trajectory.as_ref().map(lgp::timing::to_csv) {
+        Some(Ok(text)) => {
+            std::fs::write(&csv_path, text)
+                .with_context(|| format!("cannot write {}", csv_path.display()))?;
+            true
+        }
+        _ => {
+            // No stale trajectory from an earlier plan in the same folder.
+            if csv_path.exists() {
+                std::fs::remove_file(&csv_path)
+                    .with_context(|| format!("cannot remove {}", csv_path.display()))?;
+            }
+            false
+        }
+    };
+    if wrote_csv {
+        println!(
+            "wrote {}, {} and {}",
+            json_path.display(),
+            svg_path.display(),
+            csv_path.display()
+        );
+    } else {
+        println!("wrote {} and {}", json_path.display(), svg_path.display());
+    }
+    Ok(json_path)
+}
+
+/// What the plan is, or why there is none, and its figures, on stdout.
+fn print_outcome(a: &PlanArgs, result: &lgp::plan::Plan, t0: std::time::Instant) {
     let actions: Vec<String> = result
         .actions
         .iter()
@@ -710,43 +769,6 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         result.metrics.heuristic_queries,
         result.metrics.library_hits
     );
-    // The executable trajectory for simulators and scripts (time, then one column per joint).
-    let csv_path = a.out.join("trajectory.csv");
-    let wrote_csv = match result.trajectory.as_ref().map(lgp::timing::to_csv) {
-        Some(Ok(text)) => {
-            std::fs::write(&csv_path, text)
-                .with_context(|| format!("cannot write {}", csv_path.display()))?;
-            true
-        }
-        _ => {
-            // No stale trajectory from an earlier plan in the same folder.
-            if csv_path.exists() {
-                std::fs::remove_file(&csv_path)
-                    .with_context(|| format!("cannot remove {}", csv_path.display()))?;
-            }
-            false
-        }
-    };
-    if wrote_csv {
-        println!(
-            "wrote {}, {} and {}",
-            json_path.display(),
-            svg_path.display(),
-            csv_path.display()
-        );
-    } else {
-        println!("wrote {} and {}", json_path.display(), svg_path.display());
-    }
-    if result.success {
-        Ok(())
-    } else {
-        Err(Negative(format!(
-            "no verified plan ({}): {} says why",
-            result.status.as_str(),
-            json_path.display()
-        ))
-        .into())
-    }
 }
 
 /// plan.json for a request that could not be planned as given (`"status": "invalid_input"`),
