@@ -137,31 +137,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let mut sigint =
         signal(SignalKind::interrupt()).map_err(|e| anyhow!("cannot watch SIGINT: {e}"))?;
 
-    let scenario = cli.scenario.clone();
-    let db = cli.db.clone();
-    let recover = cli.recover;
-    let engine = tokio::task::spawn_blocking(move || -> anyhow::Result<Engine> {
-        let ws = Workspace::load(&scenario)?;
-        tracing::info!(
-            scenario = %scenario.display(),
-            robot = ws.model().name(),
-            signature = ws.signature(),
-            "workspace loaded"
-        );
-        let store = if recover {
-            let (store, recovery) = SledStore::open_recovering(&db)?;
-            if recovery.is_none() {
-                tracing::info!(db = %db.display(), "--recover: the database is not damaged");
-            }
-            store
-        } else {
-            SledStore::open(&db)?
-        };
-        let store: Arc<dyn Store> = Arc::new(store);
-        Ok(Engine::open(Arc::new(ws), store)?)
-    })
-    .await
-    .map_err(|e| anyhow!("startup task failed: {e}"))??;
+    let engine = open_engine(&cli).await?;
     let engine = Arc::new(engine);
 
     let listener = tokio::net::TcpListener::bind(&cli.listen)
@@ -207,26 +183,83 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         service::serve_with(svc_for_server, listener, &options, shutdown).await
     });
 
-    let flusher = {
-        let engine = Arc::clone(&engine);
-        tokio::spawn(async move {
-            let mut tick = tokio::time::interval(FLUSH_EVERY);
-            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-            tick.tick().await;
-            loop {
-                tick.tick().await;
-                let engine = Arc::clone(&engine);
-                match tokio::task::spawn_blocking(move || engine.flush()).await {
-                    Ok(Ok(())) => {}
-                    Ok(Err(e)) => tracing::warn!("flush failed: {e}"),
-                    Err(e) => tracing::error!("flush task failed: {e}"),
-                }
-            }
-        })
-    };
+    let flusher = spawn_flusher(Arc::clone(&engine));
 
-    if svc.is_ready() {
+    start_graph(&svc, &engine, cli.no_build).await?;
+
+    let served = server.await;
+    flusher.abort();
+    let flushed = {
         let engine = Arc::clone(&engine);
+        tokio::task::spawn_blocking(move || engine.flush()).await
+    };
+    match flushed {
+        Ok(Ok(())) => tracing::info!("solution library flushed"),
+        Ok(Err(e)) => tracing::error!("final flush failed: {e}"),
+        Err(e) => tracing::error!("final flush task failed: {e}"),
+    }
+    served.map_err(|e| anyhow!("server task failed: {e}"))??;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Loads the workspace and opens the store (recovering it with `--recover`), off the async
+/// threads.
+async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
+    let scenario = cli.scenario.clone();
+    let db = cli.db.clone();
+    let recover = cli.recover;
+    tokio::task::spawn_blocking(move || -> anyhow::Result<Engine> {
+        let ws = Workspace::load(&scenario)?;
+        tracing::info!(
+            scenario = %scenario.display(),
+            robot = ws.model().name(),
+            signature = ws.signature(),
+            "workspace loaded"
+        );
+        let store = if recover {
+            let (store, recovery) = SledStore::open_recovering(&db)?;
+            if recovery.is_none() {
+                tracing::info!(db = %db.display(), "--recover: the database is not damaged");
+            }
+            store
+        } else {
+            SledStore::open(&db)?
+        };
+        let store: Arc<dyn Store> = Arc::new(store);
+        Ok(Engine::open(Arc::new(ws), store)?)
+    })
+    .await
+    .map_err(|e| anyhow!("startup task failed: {e}"))?
+}
+
+/// Flushes the solution library every [`FLUSH_EVERY`] until aborted.
+fn spawn_flusher(engine: Arc<Engine>) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut tick = tokio::time::interval(FLUSH_EVERY);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        tick.tick().await;
+        loop {
+            tick.tick().await;
+            let engine = Arc::clone(&engine);
+            match tokio::task::spawn_blocking(move || engine.flush()).await {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => tracing::warn!("flush failed: {e}"),
+                Err(e) => tracing::error!("flush task failed: {e}"),
+            }
+        }
+    })
+}
+
+/// The graph: restored from the db (said), left to BuildGraph (`--no-build`), or built in the
+/// background while the service answers health NOT_SERVING.
+async fn start_graph(
+    svc: &ReachService,
+    engine: &Arc<Engine>,
+    no_build: bool,
+) -> anyhow::Result<()> {
+    if svc.is_ready() {
+        let engine = Arc::clone(engine);
         let stats = tokio::task::spawn_blocking(move || engine.stats())
             .await
             .map_err(|e| anyhow!("stats task failed: {e}"))?;
@@ -235,7 +268,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             stats.nodes,
             stats.edges
         );
-    } else if cli.no_build {
+    } else if no_build {
         tracing::info!("graph not built (--no-build): clients call BuildGraph");
     } else {
         let builder = svc.clone();
@@ -270,19 +303,6 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         });
     }
 
-    let served = server.await;
-    flusher.abort();
-    let flushed = {
-        let engine = Arc::clone(&engine);
-        tokio::task::spawn_blocking(move || engine.flush()).await
-    };
-    match flushed {
-        Ok(Ok(())) => tracing::info!("solution library flushed"),
-        Ok(Err(e)) => tracing::error!("final flush failed: {e}"),
-        Err(e) => tracing::error!("final flush task failed: {e}"),
-    }
-    served.map_err(|e| anyhow!("server task failed: {e}"))??;
-    tracing::info!("stopped");
     Ok(())
 }
 
