@@ -94,7 +94,37 @@ pub fn plan_svg(
     draw_grid(&mut s, &view, &bounds);
     draw_scene(&mut s, &view, &items);
 
-    // Base path, split where points are unusable.
+    draw_base_path(&mut s, &view, &base);
+    let drawn = report.map_or((false, false), |r| draw_issues(&mut s, &view, &base, r));
+    draw_keyframes(&mut s, &view, &base, traj);
+    draw_start(&mut s, &view, traj);
+    // Scale bar below the map.
+    draw_scale_bar(&mut s, view.ox, view.oy + map_h + 30.0, scale);
+
+    // Title.
+    let _ = writeln!(
+        s,
+        r##"<text class="title" x="{:.1}" y="24" font-size="16" font-weight="bold" fill="#111111">{}</text>"##,
+        PAD,
+        esc(title)
+    );
+
+    // Legend.
+    legend(
+        &mut s,
+        &items,
+        traj,
+        report,
+        (view.ox + map_w + PAD * 0.5, view.oy),
+        drawn,
+    );
+
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The base path, split where points are unusable.
+fn draw_base_path(s: &mut String, view: &View, base: &[Option<(f64, f64)>]) {
     let _ = writeln!(s, r#"<g class="path">"#);
     for run in base.split(|p| p.is_none()) {
         let pts: Vec<(f64, f64)> = run.iter().flatten().copied().collect();
@@ -108,11 +138,19 @@ pub fn plan_svg(
         );
     }
     let _ = writeln!(s, "</g>");
+}
 
-    // Verifier findings.
+/// The verifier's findings along the base path (collisions red, limits dashed purple).
+/// Returns whether a collision and whether a limit was drawn.
+fn draw_issues(
+    s: &mut String,
+    view: &View,
+    base: &[Option<(f64, f64)>],
+    report: &VerifyReport,
+) -> (bool, bool) {
     let mut drew_collision = false;
     let mut drew_limit = false;
-    if let Some(report) = report {
+    {
         let _ = writeln!(s, r#"<g class="issues">"#);
         for issue in &report.issues {
             let (class, colour, dash) = match issue.kind {
@@ -124,7 +162,7 @@ pub fn plan_svg(
                 }
                 IssueKind::Malformed => continue,
             };
-            let pts = stretch(&base, issue);
+            let pts = stretch(base, issue);
             let Some(&first) = pts.first() else {
                 continue;
             };
@@ -152,7 +190,11 @@ pub fn plan_svg(
         let _ = writeln!(s, "</g>");
     }
 
-    // Keyframes: the end of phase k is the keyframe of action k + 1 (1-based).
+    (drew_collision, drew_limit)
+}
+
+/// Keyframes: the end of phase k is the keyframe of action k + 1 (1-based).
+fn draw_keyframes(s: &mut String, view: &View, base: &[Option<(f64, f64)>], traj: &Trajectory) {
     let _ = writeln!(
         s,
         r##"<g class="keyframes" font-size="11" font-weight="bold" fill="#222222">"##
@@ -183,8 +225,10 @@ pub fn plan_svg(
         );
     }
     let _ = writeln!(s, "</g>");
+}
 
-    // Start pose.
+/// The start pose, an arrow along the base's x axis.
+fn draw_start(s: &mut String, view: &View, traj: &Trajectory) {
     if let Some(q) = traj.points.first()
         && let Some((x, y)) = base_xy(q)
     {
@@ -201,30 +245,6 @@ pub fn plan_svg(
             tip.0, tip.1, l.0, l.1, r.0, r.1
         );
     }
-
-    // Scale bar below the map.
-    draw_scale_bar(&mut s, view.ox, view.oy + map_h + 30.0, scale);
-
-    // Title.
-    let _ = writeln!(
-        s,
-        r##"<text class="title" x="{:.1}" y="24" font-size="16" font-weight="bold" fill="#111111">{}</text>"##,
-        PAD,
-        esc(title)
-    );
-
-    // Legend.
-    legend(
-        &mut s,
-        &items,
-        traj,
-        report,
-        (view.ox + map_w + PAD * 0.5, view.oy),
-        (drew_collision, drew_limit),
-    );
-
-    s.push_str("</svg>\n");
-    s
 }
 
 /// Writes [`plan_svg`] to `path`.
