@@ -2148,16 +2148,13 @@ impl<'a> Mapping<'a> {
     }
 
     fn write(&self, options: &ImportOptions) -> (String, ImportSummary, Vec<String>) {
-        let mut summary = ImportSummary {
-            frames: self.frames.len(),
-            ..ImportSummary::default()
+        let mut w = Sections {
+            summary: ImportSummary {
+                frames: self.frames.len(),
+                ..ImportSummary::default()
+            },
+            ..Sections::default()
         };
-        let mut boxes = String::new();
-        let mut cylinders = String::new();
-        let mut trays = String::new();
-        let mut cabinets = String::new();
-        let mut objects = String::new();
-        let mut extent = Extent::default();
         let mut notes = self.notes.clone();
         let mut cabinet_names: HashSet<String> = (0..self.frames.len())
             .filter(|&i| self.written(i))
@@ -2165,141 +2162,24 @@ impl<'a> Mapping<'a> {
             .collect();
 
         for i in 0..self.frames.len() {
-            let f = &self.frames[i];
             match self.roles[i] {
                 Role::Empty | Role::Plate { .. } => {}
-                Role::Static => {
-                    let Some(geom) = f.geom else { continue };
-                    let kind = self.kinds.get(&i).map_or(
-                        KindOf {
-                            kind: "obstacle",
-                            why: String::new(),
-                        },
-                        Clone::clone,
-                    );
-                    if kind.kind == "table" {
-                        extent.support(f.centre(), f.world_half());
-                    }
-                    let what = format!("a {} ({})", kind.kind, kind.why);
-                    match geom {
-                        Geom::Box(size) => {
-                            summary.boxes += 1;
-                            boxes.push('\n');
-                            boxes.push_str(&self.provenance(i, &what));
-                            boxes.push_str("[[box]]\n");
-                            let _ = writeln!(boxes, "name = {}", toml_string(&self.name(i)));
-                            let _ = writeln!(boxes, "kind = \"{}\"", kind.kind);
-                            let _ = writeln!(boxes, "size = {}", vector(&size));
-                            let _ = writeln!(boxes, "position = {}", vector(&f.centre()));
-                            boxes.push_str(&orientation(&f.world.rotation));
-                            boxes.push_str(&colour(f.colour));
-                        }
-                        _ => {
-                            summary.cylinders += 1;
-                            let h = geom.half();
-                            let approx = match geom {
-                                Geom::Sphere { .. } => {
-                                    "; a sphere, written as its bounding cylinder"
-                                }
-                                Geom::Capsule { .. } => {
-                                    "; a capsule, written as its bounding cylinder"
-                                }
-                                _ => "",
-                            };
-                            cylinders.push('\n');
-                            cylinders.push_str(&self.provenance(i, &format!("{what}{approx}")));
-                            cylinders.push_str("[[cylinder]]\n");
-                            let _ = writeln!(cylinders, "name = {}", toml_string(&self.name(i)));
-                            let _ = writeln!(cylinders, "kind = \"{}\"", kind.kind);
-                            let _ = writeln!(cylinders, "radius = {}", num(h.x));
-                            let _ = writeln!(cylinders, "height = {}", num(2.0 * h.z));
-                            let _ = writeln!(cylinders, "position = {}", vector(&f.centre()));
-                            cylinders.push_str(&orientation(&f.world.rotation));
-                            cylinders.push_str(&colour(f.colour));
-                        }
-                    }
-                }
-                Role::Tray { on } => {
-                    let Some(t) = self.trays.get(&i) else {
-                        continue;
-                    };
-                    summary.trays += 1;
-                    let c = t.pose.translation.vector;
-                    extent.support(c, world_half(&t.pose, &(0.5 * t.size)));
-                    let tagged = if f.tagged("table") || f.tagged("is_place") {
-                        "tagged table/is_place"
-                    } else {
-                        "thin"
-                    };
-                    trays.push('\n');
-                    trays.push_str(&self.provenance(
-                        i,
-                        &format!(
-                            "a tray ({tagged}, a level box on '{}')",
-                            self.frames[on].name
-                        ),
-                    ));
-                    trays.push_str("[[tray]]\n");
-                    let _ = writeln!(trays, "name = {}", toml_string(&self.name(i)));
-                    let _ = writeln!(trays, "on = {}", toml_string(&self.name(on)));
-                    let _ = writeln!(trays, "size = {}", vector(&t.size));
-                    let _ = writeln!(trays, "position = {}", vector(&c));
-                    trays.push_str(&orientation(&t.pose.rotation));
-                    let tray_colour = f
-                        .colour
-                        .or_else(|| t.plates.iter().find_map(|&p| self.frames[p].colour));
-                    trays.push_str(&colour(tray_colour));
-                }
-                Role::Object => {
-                    summary.objects += 1;
-                    let Some(geom) = f.geom else { continue };
-                    let size = 2.0 * geom.half();
-                    let rotation = f.world.rotation;
-                    let vertical = world_half(&f.world, &geom.half()).z;
-                    let mut c = f.centre();
-                    let on = self.object_on.get(&i).copied();
-                    if let Some(s) = on {
-                        let (top, _) = self.support_top_covers(s, c.x, c.y);
-                        c.z = top + vertical;
-                    }
-                    extent.target(c);
-                    let approx = match geom {
-                        Geom::Box(_) => String::new(),
-                        _ => format!(
-                            "; a {}, written as its bounding box",
-                            f.shape.as_deref().unwrap_or("shape")
-                        ),
-                    };
-                    let why = if f.tagged("object") || f.tagged("is_object") {
-                        "tagged object"
-                    } else {
-                        "joint:rigid below a table"
-                    };
-                    objects.push('\n');
-                    objects.push_str(&self.provenance(i, &format!("an object ({why}){approx}")));
-                    objects.push_str("[[object]]\n");
-                    let _ = writeln!(objects, "name = {}", toml_string(&self.name(i)));
-                    let _ = writeln!(objects, "size = {}", vector(&size));
-                    if let Some(s) = on {
-                        let _ = writeln!(objects, "on = {}", toml_string(&self.name(s)));
-                    }
-                    let _ = writeln!(objects, "position = {}", vector(&c));
-                    objects.push_str(&orientation(&rotation));
-                    objects.push_str(&colour(f.colour));
-                }
+                Role::Static => self.write_static(i, &mut w),
+                Role::Tray { on } => self.write_tray(i, on, &mut w),
+                Role::Object => self.write_object(i, &mut w),
                 Role::Knob { .. } => {}
                 Role::Drawer { knob } => {
-                    summary.cabinets += 1;
+                    w.summary.cabinets += 1;
                     let cabinet = unique_name("cabinet", &cabinet_names);
                     cabinet_names.insert(cabinet.clone());
                     let out = self.cabinet(i, knob, &cabinet, &mut notes);
                     for (centre, half) in out.drawer_boxes {
-                        extent.support(centre, half);
+                        w.extent.support(centre, half);
                     }
                     for centre in out.knob_centres {
-                        extent.target(centre);
+                        w.extent.target(centre);
                     }
-                    cabinets.push_str(&out.text);
+                    w.cabinets.push_str(&out.text);
                 }
             }
         }
@@ -2312,15 +2192,143 @@ impl<'a> Mapping<'a> {
             toml_string(&options.robot)
         );
         let _ = writeln!(out, "name = {}", toml_string(&options.name));
-        for part in [&boxes, &cylinders, &trays, &cabinets, &objects] {
+        for part in [&w.boxes, &w.cylinders, &w.trays, &w.cabinets, &w.objects] {
             out.push_str(part);
         }
         out.push('\n');
-        extent.write_graph(&mut out);
+        w.extent.write_graph(&mut out);
         out.push('\n');
         write_task(&mut out, options);
-        summary.notes = notes.len();
-        (out, summary, notes)
+        w.summary.notes = notes.len();
+        (out, w.summary, notes)
+    }
+
+    /// A static body: a `[[box]]`, or a `[[cylinder]]` (spheres and capsules as their bounding
+    /// cylinders).
+    fn write_static(&self, i: usize, w: &mut Sections) {
+        let f = &self.frames[i];
+        let Some(geom) = f.geom else { return };
+        let kind = self.kinds.get(&i).map_or(
+            KindOf {
+                kind: "obstacle",
+                why: String::new(),
+            },
+            Clone::clone,
+        );
+        if kind.kind == "table" {
+            w.extent.support(f.centre(), f.world_half());
+        }
+        let what = format!("a {} ({})", kind.kind, kind.why);
+        match geom {
+            Geom::Box(size) => {
+                w.summary.boxes += 1;
+                w.boxes.push('\n');
+                w.boxes.push_str(&self.provenance(i, &what));
+                w.boxes.push_str("[[box]]\n");
+                let _ = writeln!(w.boxes, "name = {}", toml_string(&self.name(i)));
+                let _ = writeln!(w.boxes, "kind = \"{}\"", kind.kind);
+                let _ = writeln!(w.boxes, "size = {}", vector(&size));
+                let _ = writeln!(w.boxes, "position = {}", vector(&f.centre()));
+                w.boxes.push_str(&orientation(&f.world.rotation));
+                w.boxes.push_str(&colour(f.colour));
+            }
+            _ => {
+                w.summary.cylinders += 1;
+                let h = geom.half();
+                let approx = match geom {
+                    Geom::Sphere { .. } => "; a sphere, written as its bounding cylinder",
+                    Geom::Capsule { .. } => "; a capsule, written as its bounding cylinder",
+                    _ => "",
+                };
+                w.cylinders.push('\n');
+                w.cylinders
+                    .push_str(&self.provenance(i, &format!("{what}{approx}")));
+                w.cylinders.push_str("[[cylinder]]\n");
+                let _ = writeln!(w.cylinders, "name = {}", toml_string(&self.name(i)));
+                let _ = writeln!(w.cylinders, "kind = \"{}\"", kind.kind);
+                let _ = writeln!(w.cylinders, "radius = {}", num(h.x));
+                let _ = writeln!(w.cylinders, "height = {}", num(2.0 * h.z));
+                let _ = writeln!(w.cylinders, "position = {}", vector(&f.centre()));
+                w.cylinders.push_str(&orientation(&f.world.rotation));
+                w.cylinders.push_str(&colour(f.colour));
+            }
+        }
+    }
+
+    /// A level box on a table as a `[[tray]]`.
+    fn write_tray(&self, i: usize, on: usize, w: &mut Sections) {
+        let f = &self.frames[i];
+        let Some(t) = self.trays.get(&i) else {
+            return;
+        };
+        w.summary.trays += 1;
+        let c = t.pose.translation.vector;
+        w.extent.support(c, world_half(&t.pose, &(0.5 * t.size)));
+        let tagged = if f.tagged("table") || f.tagged("is_place") {
+            "tagged table/is_place"
+        } else {
+            "thin"
+        };
+        w.trays.push('\n');
+        w.trays.push_str(&self.provenance(
+            i,
+            &format!(
+                "a tray ({tagged}, a level box on '{}')",
+                self.frames[on].name
+            ),
+        ));
+        w.trays.push_str("[[tray]]\n");
+        let _ = writeln!(w.trays, "name = {}", toml_string(&self.name(i)));
+        let _ = writeln!(w.trays, "on = {}", toml_string(&self.name(on)));
+        let _ = writeln!(w.trays, "size = {}", vector(&t.size));
+        let _ = writeln!(w.trays, "position = {}", vector(&c));
+        w.trays.push_str(&orientation(&t.pose.rotation));
+        let tray_colour = f
+            .colour
+            .or_else(|| t.plates.iter().find_map(|&p| self.frames[p].colour));
+        w.trays.push_str(&colour(tray_colour));
+    }
+
+    /// A movable object as an `[[object]]` (other shapes as their bounding boxes), standing on
+    /// its support's top.
+    fn write_object(&self, i: usize, w: &mut Sections) {
+        let f = &self.frames[i];
+        w.summary.objects += 1;
+        let Some(geom) = f.geom else { return };
+        let size = 2.0 * geom.half();
+        let rotation = f.world.rotation;
+        let vertical = world_half(&f.world, &geom.half()).z;
+        let mut c = f.centre();
+        let on = self.object_on.get(&i).copied();
+        if let Some(s) = on {
+            let (top, _) = self.support_top_covers(s, c.x, c.y);
+            c.z = top + vertical;
+        }
+        w.extent.target(c);
+        let approx = match geom {
+            Geom::Box(_) => String::new(),
+            _ => format!(
+                "; a {}, written as its bounding box",
+                f.shape.as_deref().unwrap_or("shape")
+            ),
+        };
+        let why = if f.tagged("object") || f.tagged("is_object") {
+            "tagged object"
+        } else {
+            "joint:rigid below a table"
+        };
+        w.objects.push('\n');
+        w.objects
+            .push_str(&self.provenance(i, &format!("an object ({why}){approx}")));
+        w.objects.push_str("[[object]]\n");
+        let _ = writeln!(w.objects, "name = {}", toml_string(&self.name(i)));
+        let _ = writeln!(w.objects, "size = {}", vector(&size));
+        if let Some(s) = on {
+            let _ = writeln!(w.objects, "on = {}", toml_string(&self.name(s)));
+        }
+        let _ = writeln!(w.objects, "position = {}", vector(&c));
+        w.objects.push_str(&orientation(&rotation));
+        w.objects.push_str(&colour(f.colour));
     }
 
     /// The `[[cabinet]]` of drawer frame `d` pulled by knob frame `k`.
@@ -2675,6 +2683,18 @@ fn comment(text: &str) -> String {
     }
     lines.push(line);
     lines.join("\n")
+}
+
+/// What [`Mapping::write`] gathers, section by section, before writing the scenario.
+#[derive(Debug, Default)]
+struct Sections {
+    summary: ImportSummary,
+    boxes: String,
+    cylinders: String,
+    trays: String,
+    cabinets: String,
+    objects: String,
+    extent: Extent,
 }
 
 #[cfg(test)]
