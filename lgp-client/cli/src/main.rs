@@ -87,7 +87,7 @@ struct GraphArgs {
     /// The SVG file to write (its folder is created if missing).
     #[arg(long, default_value = "graph.svg")]
     out: PathBuf,
-    /// Draw a running reach-server's graph (e.g. http://127.0.0.1:50051) instead of building
+    /// Draw a running reach-server's graph (HOST:PORT or http://HOST:PORT) instead of building
     /// one in-process; the queries go to the server and repair its graph.
     #[arg(long)]
     server: Option<String>,
@@ -122,7 +122,8 @@ struct BenchArgs {
     /// Modes to run, comma-separated, in this order: `rlgp`, `baseline`.
     #[arg(long, default_value = "rlgp,baseline")]
     modes: String,
-    /// A running reach-server (e.g. http://127.0.0.1:50051); default: the graph in-process.
+    /// A running reach-server: HOST:PORT as it prints it, or http://HOST:PORT; default: the
+    /// graph in-process.
     #[arg(long)]
     server: Option<String>,
     /// Solution-library directory for the in-process graph (default: in memory).
@@ -147,7 +148,8 @@ struct PlanArgs {
     /// Heuristic: `rlgp` (reachability graph) or `baseline` (straight-line distance).
     #[arg(long, default_value = "rlgp", value_parser = ["rlgp", "baseline"])]
     mode: String,
-    /// A running reach-server (e.g. http://127.0.0.1:50051); default: the graph in-process.
+    /// A running reach-server: HOST:PORT as it prints it, or http://HOST:PORT; default: the
+    /// graph in-process.
     #[arg(long)]
     server: Option<String>,
     /// Solution-library directory for the in-process graph (default: in memory).

@@ -116,7 +116,8 @@ fn a_served_graph_is_drawn_and_repaired_by_the_queries() {
     let server = reach_server::background::Background::start(served).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("graph.svg");
-    let url = server.url.clone();
+    // The address as the server prints it (`listening on HOST:PORT`), no scheme.
+    let url = server.url.trim_start_matches("http://").to_string();
     let o = lgp(&[
         "graph",
         "scenarios/pick_place.toml",

@@ -187,8 +187,9 @@ impl Grpc {
             .enable_all()
             .build()
             .map_err(|e| OracleError::Service(format!("cannot start the gRPC runtime: {e}")))?;
-        let endpoint = tonic::transport::Endpoint::from_shared(url.to_string())
-            .map_err(|e| OracleError::Service(format!("bad server URL '{url}': {e}")))?
+        let uri = server_uri(url)?;
+        let endpoint = tonic::transport::Endpoint::from_shared(uri)
+            .map_err(|e| OracleError::Service(format!("bad server address '{url}': {e}")))?
             .connect_timeout(Duration::from_secs(5));
         let channel = runtime.block_on(endpoint.connect()).map_err(|e| {
             OracleError::Service(format!(
@@ -249,6 +250,38 @@ fn status_error(s: &tonic::Status) -> OracleError {
         | Code::DataLoss
         | Code::Unauthenticated => OracleError::Service(format!("{:?}: {}", s.code(), s.message())),
     }
+}
+
+/// The URI of a reach-server address as users write it: `HOST:PORT` (what the server prints
+/// after `listening on`) or `http://HOST:PORT`.
+///
+/// # Errors
+/// An empty address, one with spaces, another scheme, or `https://` (this build speaks plain
+/// HTTP/2 only), each with what to write instead.
+pub fn server_uri(address: &str) -> Result<String, OracleError> {
+    let a = address.trim();
+    let bad = |why: &str| {
+        OracleError::Service(format!(
+            "bad server address '{address}': {why}; write HOST:PORT as the server prints it \
+             (e.g. 127.0.0.1:50051) or http://HOST:PORT"
+        ))
+    };
+    if a.is_empty() {
+        return Err(bad("it is empty"));
+    }
+    if a.chars().any(char::is_whitespace) {
+        return Err(bad("it has a space in it"));
+    }
+    if a.starts_with("https://") {
+        return Err(bad("TLS (https://) is not supported by this build"));
+    }
+    if a.starts_with("http://") {
+        return Ok(a.to_string());
+    }
+    if a.contains("://") {
+        return Err(bad("the only scheme is http://"));
+    }
+    Ok(format!("http://{a}"))
 }
 
 impl ReachOracle for Grpc {
@@ -352,5 +385,33 @@ impl Grpc {
             cost: r.cost,
             from_library: r.from_library,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn server_addresses_take_the_printed_and_the_url_form() {
+        assert_eq!(
+            server_uri("127.0.0.1:50051").unwrap(),
+            "http://127.0.0.1:50051"
+        );
+        assert_eq!(
+            server_uri(" http://localhost:7 ").unwrap(),
+            "http://localhost:7"
+        );
+        for (bad, why) in [
+            ("", "empty"),
+            ("127.0.0.1: 5", "space"),
+            ("https://127.0.0.1:5", "TLS"),
+            ("grpc://127.0.0.1:5", "scheme"),
+        ] {
+            let e = server_uri(bad).unwrap_err().to_string();
+            assert!(e.contains(why) && e.contains("HOST:PORT"), "{bad}: {e}");
+        }
     }
 }
