@@ -8,6 +8,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use clap::{Args, Parser, Subcommand};
@@ -19,6 +20,18 @@ use reach_store::SledStore;
 use robots::{CollisionWorld, IkOptions, IkSolver, LoadOptions, RobotModel, Scene};
 use serde_json::json;
 
+/// `-q`: no progress lines on stderr.
+static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// A progress line on stderr (what is being done, how big), unless `-q`.
+macro_rules! progress {
+    ($($arg:tt)*) => {
+        if !QUIET.load(Ordering::Relaxed) {
+            eprintln!($($arg)*);
+        }
+    };
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "lgp",
@@ -28,6 +41,31 @@ use serde_json::json;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// More log lines on stderr: -v progress (info), -vv details (debug). Without -v or -q,
+    /// RUST_LOG decides, and errors only when it is unset.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    verbose: u8,
+    /// No log or progress lines on stderr (warnings and the one-line error of a failed
+    /// command still print).
+    #[arg(short, long, global = true)]
+    quiet: bool,
+}
+
+impl Cli {
+    /// The log filter: the flags, else RUST_LOG, else errors only.
+    fn log_filter(&self) -> tracing_subscriber::EnvFilter {
+        let given = match (self.quiet, self.verbose) {
+            (true, _) => Some("off"),
+            (false, 0) => None,
+            (false, 1) => Some("info"),
+            (false, _) => Some("debug"),
+        };
+        match given {
+            Some(level) => tracing_subscriber::EnvFilter::new(level),
+            None => tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "error".into()),
+        }
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -407,7 +445,7 @@ impl ReachSource {
                 report.edges,
                 built.elapsed().as_secs_f64() * 1e3
             );
-            eprintln!("reachability graph: {what}");
+            progress!("reachability graph: {what}");
             what
         } else {
             format!(
@@ -605,7 +643,7 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
             return Err(e.into());
         }
     };
-    eprintln!(
+    progress!(
         "scenario {} (seed {}): {} objects, goal {}",
         task.name,
         a.seed,
@@ -812,7 +850,7 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out)
         .map_err(|e| anyhow::anyhow!("cannot create the output folder {}: {e}", a.out.display()))?;
     let name = ws.scene().name.clone();
-    eprintln!(
+    progress!(
         "scenario {name}: {} runs per mode (seeds {}..={}), modes {}, {} job(s)",
         a.runs,
         seeds.start,
@@ -848,7 +886,8 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
         plan: PlanOptions::default(),
     };
 
-    let multi = MultiProgress::with_draw_target(if std::io::stderr().is_terminal() {
+    let shown = std::io::stderr().is_terminal() && !QUIET.load(Ordering::Relaxed);
+    let multi = MultiProgress::with_draw_target(if shown {
         ProgressDrawTarget::stderr()
     } else {
         ProgressDrawTarget::hidden()
@@ -1072,7 +1111,7 @@ fn import_rai_command(a: &ImportRaiArgs) -> anyhow::Result<()> {
     let source = a.file.display();
     if to_stdout {
         print!("{}", imported.scenario);
-        eprintln!("imported {source}: {}", imported.summary);
+        progress!("imported {source}: {}", imported.summary);
     } else {
         if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)
@@ -1103,13 +1142,16 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(e) => return usage_error(&e),
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "error".into()),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    QUIET.store(cli.quiet, Ordering::Relaxed);
+    {
+        use std::io::IsTerminal;
+        tracing_subscriber::fmt()
+            .with_env_filter(cli.log_filter())
+            .with_writer(std::io::stderr)
+            // Colour codes only for a terminal, never into a redirected file.
+            .with_ansi(std::io::stderr().is_terminal())
+            .init();
+    }
     let result = match &cli.command {
         Command::Robot(RobotCommand::Inspect(a)) => inspect(a),
         Command::Robot(RobotCommand::Ik(a)) => ik(a),

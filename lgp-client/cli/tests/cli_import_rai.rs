@@ -149,3 +149,21 @@ fn domain_without_goal_is_a_usage_error() {
     assert_eq!(out.status.code(), Some(1), "--out is required");
     assert!(stderr(&out).contains("--out"), "{}", stderr(&out));
 }
+
+#[test]
+fn quiet_drops_the_progress_line_and_keeps_the_output() {
+    let Some(file) = real("rhh-lgp-topic-hsr/tables_with_walls.g") else {
+        return;
+    };
+    let file = file.to_str().expect("utf-8");
+    let plain = lgp(&["import-rai", file, "--out", "-"]);
+    let quiet = lgp(&["-q", "import-rai", file, "--out", "-"]);
+    assert!(plain.status.success() && quiet.status.success());
+    assert!(stderr(&plain).contains("imported "), "{}", stderr(&plain));
+    assert!(!stderr(&quiet).contains("imported "), "{}", stderr(&quiet));
+    assert_eq!(plain.stdout, quiet.stdout, "the scenario is the same");
+    // -q and -v together are a usage error: one line, exit 1.
+    let both = lgp(&["-q", "-v", "import-rai", file, "--out", "-"]);
+    assert_eq!(both.status.code(), Some(1));
+    assert_eq!(stderr(&both).lines().count(), 1, "{}", stderr(&both));
+}
