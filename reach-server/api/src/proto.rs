@@ -80,6 +80,8 @@ impl From<&reach_core::params::GraphParams> for GraphParams {
             min_edge_steps,
             max_edge_states,
             ik_cost_threshold,
+            ik_attempts,
+            endpoint_ik_attempts,
             max_replans,
             build_sigma,
             query_sigma,
@@ -114,6 +116,8 @@ impl From<&reach_core::params::GraphParams> for GraphParams {
             seed,
             bridge_samples: u64_of(bridge_samples),
             max_edge_states: u64_of(max_edge_states),
+            ik_attempts: u64_of(ik_attempts),
+            endpoint_ik_attempts: u64_of(endpoint_ik_attempts),
         }
     }
 }

@@ -48,12 +48,6 @@ const REJOIN_PAIRS: usize = 12;
 /// Two positions closer than this (metres) are the same node: a query endpoint reuses it.
 pub const SAME_NODE_DISTANCE: f64 = 1e-3;
 
-/// IK attempts for a query's endpoint (the default is 8). An endpoint the graph calls
-/// unreachable is pruned by the planner's search, so a local IK's miss loses every plan through
-/// that point: with 8 attempts, a block 1 cm from a reachable node was reported "reachable only
-/// in collision" (room seed 48, sorting_6 seed 50). Attempts stop at the first success, so only
-/// unreachable points pay for more.
-const ENDPOINT_IK_ATTEMPTS: usize = 32;
 /// How far (metres) an anchor configuration's end effector may be from its point.
 pub const ANCHOR_TOLERANCE: f64 = 0.01;
 
@@ -454,7 +448,10 @@ impl ReachGraph {
         let target = p.n_nodes;
         let budget = target.saturating_mul(p.max_sample_factor);
         let mut rng = SmallRng::seed_from_u64(p.seed);
-        let options = IkOptions::default();
+        let options = IkOptions {
+            attempts: p.ik_attempts,
+            ..IkOptions::default()
+        };
         let (mut samples, mut rejected) = (0usize, 0usize);
         let mut accepted: Vec<Sample> = Vec::with_capacity(target);
         while accepted.len() < target && samples < budget {
@@ -1128,7 +1125,7 @@ impl ReachGraph {
         }
         let options = IkOptions {
             seed_configuration: near.map(|j| self.graph[j].q.clone()),
-            attempts: ENDPOINT_IK_ATTEMPTS,
+            attempts: self.ws.params().endpoint_ik_attempts,
             ..IkOptions::default()
         };
         let seed = rng.random::<u64>();
@@ -1210,6 +1207,7 @@ impl ReachGraph {
         };
         let options = IkOptions {
             seed_configuration: Some(mid_q),
+            attempts: p.ik_attempts,
             ..IkOptions::default()
         };
         for _ in 0..p.bridge_samples {
@@ -1377,6 +1375,7 @@ impl ReachGraph {
         };
         let options = IkOptions {
             seed_configuration: Some(node.q.clone()),
+            attempts: p.ik_attempts,
             ..IkOptions::default()
         };
         for _round in 0..p.enhance_rounds {

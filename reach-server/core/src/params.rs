@@ -11,6 +11,16 @@ use serde::{Deserialize, Serialize};
 /// Default of [`GraphParams::max_edge_states`].
 pub const DEFAULT_MAX_EDGE_STATES: usize = 20_000;
 
+/// Default of [`GraphParams::ik_attempts`] (the IK solver's own default).
+pub const DEFAULT_IK_ATTEMPTS: usize = 8;
+
+/// Default of [`GraphParams::endpoint_ik_attempts`]. An endpoint the graph calls unreachable
+/// is pruned by the planner's search, so a local IK's miss loses every plan through that
+/// point: with 8 attempts, a block 1 cm from a reachable node was reported "reachable only in
+/// collision" (room seed 48, sorting_6 seed 50). Attempts stop at the first success, so only
+/// unreachable points pay for more.
+pub const DEFAULT_ENDPOINT_IK_ATTEMPTS: usize = 32;
+
 /// Most samples a build may draw, `n_nodes * max_sample_factor` (each is an IK solve of about a
 /// millisecond: this bounds a build that cannot find its nodes to hours, not years).
 pub const MAX_BUILD_SAMPLES: usize = 10_000_000;
@@ -54,6 +64,12 @@ pub struct GraphParams {
     pub max_edge_states: usize,
     /// A sampled node is kept only when its IK cost is at most this (default 1.0).
     pub ik_cost_threshold: f64,
+    /// IK attempts (restarts from new seeds) for a sampled, enhancement or detour node
+    /// (default 8).
+    pub ik_attempts: usize,
+    /// IK attempts for a query's endpoint that is not a node yet (default 32: an endpoint the
+    /// graph calls unreachable fails a whole plan, so it gets more tries than a sample).
+    pub endpoint_ik_attempts: usize,
     /// Replanning rounds after removing colliding edges before a query gives up (default 100).
     /// Every round removes at least one edge, so a query always ends; the reference value of 4
     /// is too few for a lazy graph in a cluttered world, where the first paths found often cut
@@ -97,6 +113,8 @@ impl Default for GraphParams {
             min_edge_steps: 4,
             max_edge_states: DEFAULT_MAX_EDGE_STATES,
             ik_cost_threshold: 1.0,
+            ik_attempts: DEFAULT_IK_ATTEMPTS,
+            endpoint_ik_attempts: DEFAULT_ENDPOINT_IK_ATTEMPTS,
             max_replans: 100,
             build_sigma: 0.05,
             query_sigma: 0.08,
@@ -168,6 +186,8 @@ impl GraphParams {
             ("k_step", self.k_step, 1, 1000),
             ("min_edge_steps", self.min_edge_steps, 0, 100_000),
             ("max_edge_states", self.max_edge_states, 1, 1_000_000),
+            ("ik_attempts", self.ik_attempts, 1, 1000),
+            ("endpoint_ik_attempts", self.endpoint_ik_attempts, 1, 1000),
             ("max_replans", self.max_replans, 0, 10_000),
             ("enhance_rounds", self.enhance_rounds, 0, 100),
             ("enhance_samples", self.enhance_samples, 1, 10_000),
@@ -240,9 +260,24 @@ impl GraphParams {
         // that the signatures of existing workspaces (and their stored graphs and libraries)
         // stay as they were. The default cap lies far beyond the edges of the project's
         // scenarios (a few thousand states at most), so with it the graph behaves as before.
-        if self.max_edge_states != DEFAULT_MAX_EDGE_STATES {
-            hasher.update(b"max_edge_states");
-            hasher.update(&(self.max_edge_states as u64).to_le_bytes());
+        let later = [
+            (
+                "max_edge_states",
+                self.max_edge_states,
+                DEFAULT_MAX_EDGE_STATES,
+            ),
+            ("ik_attempts", self.ik_attempts, DEFAULT_IK_ATTEMPTS),
+            (
+                "endpoint_ik_attempts",
+                self.endpoint_ik_attempts,
+                DEFAULT_ENDPOINT_IK_ATTEMPTS,
+            ),
+        ];
+        for (name, value, default) in later {
+            if value != default {
+                hasher.update(name.as_bytes());
+                hasher.update(&(value as u64).to_le_bytes());
+            }
         }
     }
 
@@ -321,7 +356,7 @@ mod tests {
     #[test]
     fn every_number_has_a_range() {
         type Set = fn(&mut GraphParams);
-        let bad: [(&str, Set); 27] = [
+        let bad: [(&str, Set); 29] = [
             ("bounds_min[0]", |p| p.bounds_min[0] = -1e4),
             ("bounds_max[1]", |p| p.bounds_max[1] = f64::INFINITY),
             ("w_x", |p| p.w_x = -1.0),
@@ -338,6 +373,8 @@ mod tests {
             ("k_step", |p| p.k_step = 0),
             ("min_edge_steps", |p| p.min_edge_steps = 100_001),
             ("max_edge_states", |p| p.max_edge_states = 0),
+            ("ik_attempts", |p| p.ik_attempts = 0),
+            ("endpoint_ik_attempts", |p| p.endpoint_ik_attempts = 1001),
             ("max_edge_states", |p| p.max_edge_states = 1_000_001),
             ("max_edge_states", |p| p.max_edge_states = 3),
             ("max_replans", |p| p.max_replans = 10_001),
@@ -399,6 +436,12 @@ mod tests {
     }
 
     #[test]
+    fn the_default_ik_attempts_are_the_solvers_own() {
+        // The build used the solver's default before the parameter existed: same graphs.
+        assert_eq!(DEFAULT_IK_ATTEMPTS, robots::IkOptions::default().attempts);
+    }
+
+    #[test]
     fn every_parameter_changes_the_hash() {
         let hash = |p: &GraphParams| {
             let mut h = blake3::Hasher::new();
@@ -414,6 +457,12 @@ mod tests {
         assert_ne!(hash(&p), base);
         let mut p = valid();
         p.max_edge_states = 5000;
+        assert_ne!(hash(&p), base);
+        let mut p = valid();
+        p.ik_attempts = 9;
+        assert_ne!(hash(&p), base);
+        let mut p = valid();
+        p.endpoint_ik_attempts = 16;
         assert_ne!(hash(&p), base);
         assert_eq!(hash(&valid()), base);
     }

@@ -25,15 +25,15 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14reach/v1/reach.proto\x12\rrlgp.reach.v1\")\n\x06Point3\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\x12\t\n\x01z\x18\x03 \x01(\x01\"\x1a\n\rConfiguration\x12\t\n\x01q\x18\x01 \x03(\x01\"V\n\tPointPair\x12$\n\x05start\x18\x01 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12#\n\x04goal\x18\x02 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\"\x15\n\x13GetWorkspaceRequest\"\x8a\x02\n\tWorkspace\x12\x11\n\tsignature\x18\x01 \x01(\t\x12\r\n\x05robot\x18\x02 \x01(\t\x12\x13\n\x0bjoint_names\x18\x03 \x03(\t\x12)\n\nbounds_min\x18\x04 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12)\n\nbounds_max\x18\x05 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\x12\n\nnode_count\x18\x06 \x01(\x04\x12\x12\n\nedge_count\x18\x07 \x01(\x04\x12\r\n\x05\x62uilt\x18\x08 \x01(\x08\x12*\n\x06params\x18\t \x01(\x0b\x32\x1a.rlgp.reach.v1.GraphParams\x12\r\n\x05scene\x18\n \x01(\t\"\xb1\x03\n\x0bGraphParams\x12\x0f\n\x07n_nodes\x18\x01 \x01(\x04\x12\t\n\x01k\x18\x02 \x01(\x04\x12\r\n\x05k_max\x18\x03 \x01(\x04\x12\x0e\n\x06k_step\x18\x04 \x01(\x04\x12\x0b\n\x03w_x\x18\x05 \x01(\x01\x12\x0b\n\x03w_q\x18\x06 \x01(\x01\x12\x0b\n\x03w_c\x18\x07 \x01(\x01\x12\x16\n\x0emax_joint_step\x18\x08 \x01(\x01\x12\x15\n\rmax_base_step\x18\t \x01(\x01\x12\x16\n\x0emin_edge_steps\x18\n \x01(\x04\x12\x19\n\x11ik_cost_threshold\x18\x0b \x01(\x01\x12\x13\n\x0bmax_replans\x18\x0c \x01(\x04\x12\x13\n\x0b\x62uild_sigma\x18\r \x01(\x01\x12\x13\n\x0bquery_sigma\x18\x0e \x01(\x01\x12\x14\n\x0csigma_shrink\x18\x0f \x01(\x01\x12\x16\n\x0e\x65nhance_rounds\x18\x10 \x01(\x04\x12\x17\n\x0f\x65nhance_samples\x18\x11 \x01(\x04\x12\x19\n\x11max_sample_factor\x18\x12 \x01(\x04\x12\x0c\n\x04seed\x18\x13 \x01(\x04\x12\x16\n\x0e\x62ridge_samples\x18\x14 \x01(\x04\x12\x17\n\x0fmax_edge_states\x18\x15 \x01(\x04\"0\n\x11\x42uildGraphRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\"\x8d\x01\n\rBuildProgress\x12\x11\n\tvalidated\x18\x01 \x01(\x04\x12\x10\n\x08rejected\x18\x02 \x01(\x04\x12\x0e\n\x06target\x18\x03 \x01(\x04\x12\x11\n\telapsed_s\x18\x04 \x01(\x01\x12\x0c\n\x04\x64one\x18\x05 \x01(\x08\x12\x12\n\nnode_count\x18\x06 \x01(\x04\x12\x12\n\nedge_count\x18\x07 \x01(\x04\"\xef\x01\n\x10QueryPathRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\x12$\n\x05start\x18\x02 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12#\n\x04goal\x18\x03 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\x39\n\x13start_configuration\x18\x04 \x01(\x0b\x32\x1c.rlgp.reach.v1.Configuration\x12\x38\n\x12goal_configuration\x18\x05 \x01(\x0b\x32\x1c.rlgp.reach.v1.Configuration\"`\n\x07Repairs\x12\x15\n\redges_checked\x18\x01 \x01(\r\x12\x15\n\redges_removed\x18\x02 \x01(\r\x12\x16\n\x0enodes_enhanced\x18\x03 \x01(\r\x12\x0f\n\x07replans\x18\x04 \x01(\r\"\xb6\x01\n\x11QueryPathResponse\x12*\n\x04path\x18\x01 \x03(\x0b\x32\x1c.rlgp.reach.v1.Configuration\x12\x0c\n\x04\x63ost\x18\x02 \x01(\x01\x12\x14\n\x0c\x66rom_library\x18\x03 \x01(\x08\x12(\n\tpositions\x18\x04 \x03(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\'\n\x07repairs\x18\x05 \x01(\x0b\x32\x16.rlgp.reach.v1.Repairs\"]\n\x15QueryHeuristicRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\x12\'\n\x05pairs\x18\x02 \x03(\x0b\x32\x18.rlgp.reach.v1.PointPair\"h\n\x16QueryHeuristicResponse\x12\r\n\x05\x63osts\x18\x01 \x03(\x01\x12\x0f\n\x07reasons\x18\x02 \x03(\t\x12\x14\n\x0c\x66rom_library\x18\x03 \x03(\x08\x12\x18\n\x10points_reachable\x18\x04 \x03(\x08\".\n\x0fGetGraphRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\"\x82\x01\n\x04Node\x12\n\n\x02id\x18\x01 \x01(\r\x12\'\n\x08position\x18\x02 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\t\n\x01q\x18\x03 \x03(\x01\x12\x0f\n\x07ik_cost\x18\x04 \x01(\x01\x12)\n\x06origin\x18\x05 \x01(\x0e\x32\x19.rlgp.reach.v1.NodeOrigin\"E\n\x04\x45\x64ge\x12\x0f\n\x07\x66rom_id\x18\x01 \x01(\r\x12\r\n\x05to_id\x18\x02 \x01(\r\x12\x0c\n\x04\x63ost\x18\x03 \x01(\x01\x12\x0f\n\x07\x63hecked\x18\x04 \x01(\x08\"=\n\x0bRemovedEdge\x12\x0f\n\x07\x66rom_id\x18\x01 \x01(\r\x12\r\n\x05to_id\x18\x02 \x01(\r\x12\x0e\n\x06reason\x18\x03 \x01(\t\"\xae\x01\n\x05Graph\x12\"\n\x05nodes\x18\x01 \x03(\x0b\x32\x13.rlgp.reach.v1.Node\x12\"\n\x05\x65\x64ges\x18\x02 \x03(\x0b\x32\x13.rlgp.reach.v1.Edge\x12\x31\n\rremoved_edges\x18\x03 \x03(\x0b\x32\x1a.rlgp.reach.v1.RemovedEdge\x12\x1b\n\x13workspace_signature\x18\x04 \x01(\t\x12\r\n\x05\x62uilt\x18\x05 \x01(\x08\"\x11\n\x0fGetStatsRequest\"O\n\x0eLatencySummary\x12\r\n\x05\x63ount\x18\x01 \x01(\x04\x12\x0e\n\x06p50_us\x18\x02 \x01(\x01\x12\x0e\n\x06p99_us\x18\x03 \x01(\x01\x12\x0e\n\x06max_us\x18\x04 \x01(\x01\"\xf8\x02\n\x05Stats\x12\x0f\n\x07queries\x18\x01 \x01(\x04\x12\x14\n\x0clibrary_hits\x18\x02 \x01(\x04\x12\x10\n\x08\x66\x61ilures\x18\x03 \x01(\x04\x12\x15\n\redges_checked\x18\x04 \x01(\x04\x12\x15\n\redges_removed\x18\x05 \x01(\x04\x12\x16\n\x0enodes_enhanced\x18\x06 \x01(\x04\x12\x16\n\x0enodes_replaced\x18\x07 \x01(\x04\x12\x15\n\rnodes_removed\x18\x08 \x01(\x04\x12\x15\n\rgraph_queries\x18\t \x01(\x04\x12\x14\n\x0c\x62uild_time_s\x18\n \x01(\x01\x12\x12\n\nnode_count\x18\x0b \x01(\x04\x12\x12\n\nedge_count\x18\x0c \x01(\x04\x12\x36\n\x0flibrary_latency\x18\r \x01(\x0b\x32\x1d.rlgp.reach.v1.LatencySummary\x12\x34\n\rgraph_latency\x18\x0e \x01(\x0b\x32\x1d.rlgp.reach.v1.LatencySummary*v\n\nNodeOrigin\x12\x1b\n\x17NODE_ORIGIN_UNSPECIFIED\x10\x00\x12\x17\n\x13NODE_ORIGIN_SAMPLED\x10\x01\x12\x18\n\x14NODE_ORIGIN_ENHANCED\x10\x02\x12\x18\n\x14NODE_ORIGIN_ENDPOINT\x10\x03\x32\xdf\x03\n\x0cReachability\x12L\n\x0cGetWorkspace\x12\".rlgp.reach.v1.GetWorkspaceRequest\x1a\x18.rlgp.reach.v1.Workspace\x12N\n\nBuildGraph\x12 .rlgp.reach.v1.BuildGraphRequest\x1a\x1c.rlgp.reach.v1.BuildProgress0\x01\x12N\n\tQueryPath\x12\x1f.rlgp.reach.v1.QueryPathRequest\x1a .rlgp.reach.v1.QueryPathResponse\x12]\n\x0eQueryHeuristic\x12$.rlgp.reach.v1.QueryHeuristicRequest\x1a%.rlgp.reach.v1.QueryHeuristicResponse\x12@\n\x08GetGraph\x12\x1e.rlgp.reach.v1.GetGraphRequest\x1a\x14.rlgp.reach.v1.Graph\x12@\n\x08GetStats\x12\x1e.rlgp.reach.v1.GetStatsRequest\x1a\x14.rlgp.reach.v1.Statsb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14reach/v1/reach.proto\x12\rrlgp.reach.v1\")\n\x06Point3\x12\t\n\x01x\x18\x01 \x01(\x01\x12\t\n\x01y\x18\x02 \x01(\x01\x12\t\n\x01z\x18\x03 \x01(\x01\"\x1a\n\rConfiguration\x12\t\n\x01q\x18\x01 \x03(\x01\"V\n\tPointPair\x12$\n\x05start\x18\x01 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12#\n\x04goal\x18\x02 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\"\x15\n\x13GetWorkspaceRequest\"\x8a\x02\n\tWorkspace\x12\x11\n\tsignature\x18\x01 \x01(\t\x12\r\n\x05robot\x18\x02 \x01(\t\x12\x13\n\x0bjoint_names\x18\x03 \x03(\t\x12)\n\nbounds_min\x18\x04 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12)\n\nbounds_max\x18\x05 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\x12\n\nnode_count\x18\x06 \x01(\x04\x12\x12\n\nedge_count\x18\x07 \x01(\x04\x12\r\n\x05\x62uilt\x18\x08 \x01(\x08\x12*\n\x06params\x18\t \x01(\x0b\x32\x1a.rlgp.reach.v1.GraphParams\x12\r\n\x05scene\x18\n \x01(\t\"\xe4\x03\n\x0bGraphParams\x12\x0f\n\x07n_nodes\x18\x01 \x01(\x04\x12\t\n\x01k\x18\x02 \x01(\x04\x12\r\n\x05k_max\x18\x03 \x01(\x04\x12\x0e\n\x06k_step\x18\x04 \x01(\x04\x12\x0b\n\x03w_x\x18\x05 \x01(\x01\x12\x0b\n\x03w_q\x18\x06 \x01(\x01\x12\x0b\n\x03w_c\x18\x07 \x01(\x01\x12\x16\n\x0emax_joint_step\x18\x08 \x01(\x01\x12\x15\n\rmax_base_step\x18\t \x01(\x01\x12\x16\n\x0emin_edge_steps\x18\n \x01(\x04\x12\x19\n\x11ik_cost_threshold\x18\x0b \x01(\x01\x12\x13\n\x0bmax_replans\x18\x0c \x01(\x04\x12\x13\n\x0b\x62uild_sigma\x18\r \x01(\x01\x12\x13\n\x0bquery_sigma\x18\x0e \x01(\x01\x12\x14\n\x0csigma_shrink\x18\x0f \x01(\x01\x12\x16\n\x0e\x65nhance_rounds\x18\x10 \x01(\x04\x12\x17\n\x0f\x65nhance_samples\x18\x11 \x01(\x04\x12\x19\n\x11max_sample_factor\x18\x12 \x01(\x04\x12\x0c\n\x04seed\x18\x13 \x01(\x04\x12\x16\n\x0e\x62ridge_samples\x18\x14 \x01(\x04\x12\x17\n\x0fmax_edge_states\x18\x15 \x01(\x04\x12\x13\n\x0bik_attempts\x18\x16 \x01(\x04\x12\x1c\n\x14\x65ndpoint_ik_attempts\x18\x17 \x01(\x04\"0\n\x11\x42uildGraphRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\"\x8d\x01\n\rBuildProgress\x12\x11\n\tvalidated\x18\x01 \x01(\x04\x12\x10\n\x08rejected\x18\x02 \x01(\x04\x12\x0e\n\x06target\x18\x03 \x01(\x04\x12\x11\n\telapsed_s\x18\x04 \x01(\x01\x12\x0c\n\x04\x64one\x18\x05 \x01(\x08\x12\x12\n\nnode_count\x18\x06 \x01(\x04\x12\x12\n\nedge_count\x18\x07 \x01(\x04\"\xef\x01\n\x10QueryPathRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\x12$\n\x05start\x18\x02 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12#\n\x04goal\x18\x03 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\x39\n\x13start_configuration\x18\x04 \x01(\x0b\x32\x1c.rlgp.reach.v1.Configuration\x12\x38\n\x12goal_configuration\x18\x05 \x01(\x0b\x32\x1c.rlgp.reach.v1.Configuration\"`\n\x07Repairs\x12\x15\n\redges_checked\x18\x01 \x01(\r\x12\x15\n\redges_removed\x18\x02 \x01(\r\x12\x16\n\x0enodes_enhanced\x18\x03 \x01(\r\x12\x0f\n\x07replans\x18\x04 \x01(\r\"\xb6\x01\n\x11QueryPathResponse\x12*\n\x04path\x18\x01 \x03(\x0b\x32\x1c.rlgp.reach.v1.Configuration\x12\x0c\n\x04\x63ost\x18\x02 \x01(\x01\x12\x14\n\x0c\x66rom_library\x18\x03 \x01(\x08\x12(\n\tpositions\x18\x04 \x03(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\'\n\x07repairs\x18\x05 \x01(\x0b\x32\x16.rlgp.reach.v1.Repairs\"]\n\x15QueryHeuristicRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\x12\'\n\x05pairs\x18\x02 \x03(\x0b\x32\x18.rlgp.reach.v1.PointPair\"h\n\x16QueryHeuristicResponse\x12\r\n\x05\x63osts\x18\x01 \x03(\x01\x12\x0f\n\x07reasons\x18\x02 \x03(\t\x12\x14\n\x0c\x66rom_library\x18\x03 \x03(\x08\x12\x18\n\x10points_reachable\x18\x04 \x03(\x08\".\n\x0fGetGraphRequest\x12\x1b\n\x13workspace_signature\x18\x01 \x01(\t\"\x82\x01\n\x04Node\x12\n\n\x02id\x18\x01 \x01(\r\x12\'\n\x08position\x18\x02 \x01(\x0b\x32\x15.rlgp.reach.v1.Point3\x12\t\n\x01q\x18\x03 \x03(\x01\x12\x0f\n\x07ik_cost\x18\x04 \x01(\x01\x12)\n\x06origin\x18\x05 \x01(\x0e\x32\x19.rlgp.reach.v1.NodeOrigin\"E\n\x04\x45\x64ge\x12\x0f\n\x07\x66rom_id\x18\x01 \x01(\r\x12\r\n\x05to_id\x18\x02 \x01(\r\x12\x0c\n\x04\x63ost\x18\x03 \x01(\x01\x12\x0f\n\x07\x63hecked\x18\x04 \x01(\x08\"=\n\x0bRemovedEdge\x12\x0f\n\x07\x66rom_id\x18\x01 \x01(\r\x12\r\n\x05to_id\x18\x02 \x01(\r\x12\x0e\n\x06reason\x18\x03 \x01(\t\"\xae\x01\n\x05Graph\x12\"\n\x05nodes\x18\x01 \x03(\x0b\x32\x13.rlgp.reach.v1.Node\x12\"\n\x05\x65\x64ges\x18\x02 \x03(\x0b\x32\x13.rlgp.reach.v1.Edge\x12\x31\n\rremoved_edges\x18\x03 \x03(\x0b\x32\x1a.rlgp.reach.v1.RemovedEdge\x12\x1b\n\x13workspace_signature\x18\x04 \x01(\t\x12\r\n\x05\x62uilt\x18\x05 \x01(\x08\"\x11\n\x0fGetStatsRequest\"O\n\x0eLatencySummary\x12\r\n\x05\x63ount\x18\x01 \x01(\x04\x12\x0e\n\x06p50_us\x18\x02 \x01(\x01\x12\x0e\n\x06p99_us\x18\x03 \x01(\x01\x12\x0e\n\x06max_us\x18\x04 \x01(\x01\"\xf8\x02\n\x05Stats\x12\x0f\n\x07queries\x18\x01 \x01(\x04\x12\x14\n\x0clibrary_hits\x18\x02 \x01(\x04\x12\x10\n\x08\x66\x61ilures\x18\x03 \x01(\x04\x12\x15\n\redges_checked\x18\x04 \x01(\x04\x12\x15\n\redges_removed\x18\x05 \x01(\x04\x12\x16\n\x0enodes_enhanced\x18\x06 \x01(\x04\x12\x16\n\x0enodes_replaced\x18\x07 \x01(\x04\x12\x15\n\rnodes_removed\x18\x08 \x01(\x04\x12\x15\n\rgraph_queries\x18\t \x01(\x04\x12\x14\n\x0c\x62uild_time_s\x18\n \x01(\x01\x12\x12\n\nnode_count\x18\x0b \x01(\x04\x12\x12\n\nedge_count\x18\x0c \x01(\x04\x12\x36\n\x0flibrary_latency\x18\r \x01(\x0b\x32\x1d.rlgp.reach.v1.LatencySummary\x12\x34\n\rgraph_latency\x18\x0e \x01(\x0b\x32\x1d.rlgp.reach.v1.LatencySummary*v\n\nNodeOrigin\x12\x1b\n\x17NODE_ORIGIN_UNSPECIFIED\x10\x00\x12\x17\n\x13NODE_ORIGIN_SAMPLED\x10\x01\x12\x18\n\x14NODE_ORIGIN_ENHANCED\x10\x02\x12\x18\n\x14NODE_ORIGIN_ENDPOINT\x10\x03\x32\xdf\x03\n\x0cReachability\x12L\n\x0cGetWorkspace\x12\".rlgp.reach.v1.GetWorkspaceRequest\x1a\x18.rlgp.reach.v1.Workspace\x12N\n\nBuildGraph\x12 .rlgp.reach.v1.BuildGraphRequest\x1a\x1c.rlgp.reach.v1.BuildProgress0\x01\x12N\n\tQueryPath\x12\x1f.rlgp.reach.v1.QueryPathRequest\x1a .rlgp.reach.v1.QueryPathResponse\x12]\n\x0eQueryHeuristic\x12$.rlgp.reach.v1.QueryHeuristicRequest\x1a%.rlgp.reach.v1.QueryHeuristicResponse\x12@\n\x08GetGraph\x12\x1e.rlgp.reach.v1.GetGraphRequest\x1a\x14.rlgp.reach.v1.Graph\x12@\n\x08GetStats\x12\x1e.rlgp.reach.v1.GetStatsRequest\x1a\x14.rlgp.reach.v1.Statsb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
 _builder.BuildTopDescriptorsAndMessages(DESCRIPTOR, 'rlgp._proto.reach.v1.reach_pb2', _globals)
 if not _descriptor._USE_C_DESCRIPTORS:
   DESCRIPTOR._loaded_options = None
-  _globals['_NODEORIGIN']._serialized_start=2817
-  _globals['_NODEORIGIN']._serialized_end=2935
+  _globals['_NODEORIGIN']._serialized_start=2868
+  _globals['_NODEORIGIN']._serialized_end=2986
   _globals['_POINT3']._serialized_start=39
   _globals['_POINT3']._serialized_end=80
   _globals['_CONFIGURATION']._serialized_start=82
@@ -45,37 +45,37 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_WORKSPACE']._serialized_start=222
   _globals['_WORKSPACE']._serialized_end=488
   _globals['_GRAPHPARAMS']._serialized_start=491
-  _globals['_GRAPHPARAMS']._serialized_end=924
-  _globals['_BUILDGRAPHREQUEST']._serialized_start=926
-  _globals['_BUILDGRAPHREQUEST']._serialized_end=974
-  _globals['_BUILDPROGRESS']._serialized_start=977
-  _globals['_BUILDPROGRESS']._serialized_end=1118
-  _globals['_QUERYPATHREQUEST']._serialized_start=1121
-  _globals['_QUERYPATHREQUEST']._serialized_end=1360
-  _globals['_REPAIRS']._serialized_start=1362
-  _globals['_REPAIRS']._serialized_end=1458
-  _globals['_QUERYPATHRESPONSE']._serialized_start=1461
-  _globals['_QUERYPATHRESPONSE']._serialized_end=1643
-  _globals['_QUERYHEURISTICREQUEST']._serialized_start=1645
-  _globals['_QUERYHEURISTICREQUEST']._serialized_end=1738
-  _globals['_QUERYHEURISTICRESPONSE']._serialized_start=1740
-  _globals['_QUERYHEURISTICRESPONSE']._serialized_end=1844
-  _globals['_GETGRAPHREQUEST']._serialized_start=1846
-  _globals['_GETGRAPHREQUEST']._serialized_end=1892
-  _globals['_NODE']._serialized_start=1895
-  _globals['_NODE']._serialized_end=2025
-  _globals['_EDGE']._serialized_start=2027
-  _globals['_EDGE']._serialized_end=2096
-  _globals['_REMOVEDEDGE']._serialized_start=2098
-  _globals['_REMOVEDEDGE']._serialized_end=2159
-  _globals['_GRAPH']._serialized_start=2162
-  _globals['_GRAPH']._serialized_end=2336
-  _globals['_GETSTATSREQUEST']._serialized_start=2338
-  _globals['_GETSTATSREQUEST']._serialized_end=2355
-  _globals['_LATENCYSUMMARY']._serialized_start=2357
-  _globals['_LATENCYSUMMARY']._serialized_end=2436
-  _globals['_STATS']._serialized_start=2439
-  _globals['_STATS']._serialized_end=2815
-  _globals['_REACHABILITY']._serialized_start=2938
-  _globals['_REACHABILITY']._serialized_end=3417
+  _globals['_GRAPHPARAMS']._serialized_end=975
+  _globals['_BUILDGRAPHREQUEST']._serialized_start=977
+  _globals['_BUILDGRAPHREQUEST']._serialized_end=1025
+  _globals['_BUILDPROGRESS']._serialized_start=1028
+  _globals['_BUILDPROGRESS']._serialized_end=1169
+  _globals['_QUERYPATHREQUEST']._serialized_start=1172
+  _globals['_QUERYPATHREQUEST']._serialized_end=1411
+  _globals['_REPAIRS']._serialized_start=1413
+  _globals['_REPAIRS']._serialized_end=1509
+  _globals['_QUERYPATHRESPONSE']._serialized_start=1512
+  _globals['_QUERYPATHRESPONSE']._serialized_end=1694
+  _globals['_QUERYHEURISTICREQUEST']._serialized_start=1696
+  _globals['_QUERYHEURISTICREQUEST']._serialized_end=1789
+  _globals['_QUERYHEURISTICRESPONSE']._serialized_start=1791
+  _globals['_QUERYHEURISTICRESPONSE']._serialized_end=1895
+  _globals['_GETGRAPHREQUEST']._serialized_start=1897
+  _globals['_GETGRAPHREQUEST']._serialized_end=1943
+  _globals['_NODE']._serialized_start=1946
+  _globals['_NODE']._serialized_end=2076
+  _globals['_EDGE']._serialized_start=2078
+  _globals['_EDGE']._serialized_end=2147
+  _globals['_REMOVEDEDGE']._serialized_start=2149
+  _globals['_REMOVEDEDGE']._serialized_end=2210
+  _globals['_GRAPH']._serialized_start=2213
+  _globals['_GRAPH']._serialized_end=2387
+  _globals['_GETSTATSREQUEST']._serialized_start=2389
+  _globals['_GETSTATSREQUEST']._serialized_end=2406
+  _globals['_LATENCYSUMMARY']._serialized_start=2408
+  _globals['_LATENCYSUMMARY']._serialized_end=2487
+  _globals['_STATS']._serialized_start=2490
+  _globals['_STATS']._serialized_end=2866
+  _globals['_REACHABILITY']._serialized_start=2989
+  _globals['_REACHABILITY']._serialized_end=3468
 # @@protoc_insertion_point(module_scope)

@@ -72,7 +72,7 @@ class Workspace(_message.Message):
     def __init__(self, signature: _Optional[str] = ..., robot: _Optional[str] = ..., joint_names: _Optional[_Iterable[str]] = ..., bounds_min: _Optional[_Union[Point3, _Mapping]] = ..., bounds_max: _Optional[_Union[Point3, _Mapping]] = ..., node_count: _Optional[int] = ..., edge_count: _Optional[int] = ..., built: _Optional[bool] = ..., params: _Optional[_Union[GraphParams, _Mapping]] = ..., scene: _Optional[str] = ...) -> None: ...
 
 class GraphParams(_message.Message):
-    __slots__ = ("n_nodes", "k", "k_max", "k_step", "w_x", "w_q", "w_c", "max_joint_step", "max_base_step", "min_edge_steps", "ik_cost_threshold", "max_replans", "build_sigma", "query_sigma", "sigma_shrink", "enhance_rounds", "enhance_samples", "max_sample_factor", "seed", "bridge_samples", "max_edge_states")
+    __slots__ = ("n_nodes", "k", "k_max", "k_step", "w_x", "w_q", "w_c", "max_joint_step", "max_base_step", "min_edge_steps", "ik_cost_threshold", "max_replans", "build_sigma", "query_sigma", "sigma_shrink", "enhance_rounds", "enhance_samples", "max_sample_factor", "seed", "bridge_samples", "max_edge_states", "ik_attempts", "endpoint_ik_attempts")
     N_NODES_FIELD_NUMBER: _ClassVar[int]
     K_FIELD_NUMBER: _ClassVar[int]
     K_MAX_FIELD_NUMBER: _ClassVar[int]
@@ -94,6 +94,8 @@ class GraphParams(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     BRIDGE_SAMPLES_FIELD_NUMBER: _ClassVar[int]
     MAX_EDGE_STATES_FIELD_NUMBER: _ClassVar[int]
+    IK_ATTEMPTS_FIELD_NUMBER: _ClassVar[int]
+    ENDPOINT_IK_ATTEMPTS_FIELD_NUMBER: _ClassVar[int]
     n_nodes: int
     k: int
     k_max: int
@@ -115,7 +117,9 @@ class GraphParams(_message.Message):
     seed: int
     bridge_samples: int
     max_edge_states: int
-    def __init__(self, n_nodes: _Optional[int] = ..., k: _Optional[int] = ..., k_max: _Optional[int] = ..., k_step: _Optional[int] = ..., w_x: _Optional[float] = ..., w_q: _Optional[float] = ..., w_c: _Optional[float] = ..., max_joint_step: _Optional[float] = ..., max_base_step: _Optional[float] = ..., min_edge_steps: _Optional[int] = ..., ik_cost_threshold: _Optional[float] = ..., max_replans: _Optional[int] = ..., build_sigma: _Optional[float] = ..., query_sigma: _Optional[float] = ..., sigma_shrink: _Optional[float] = ..., enhance_rounds: _Optional[int] = ..., enhance_samples: _Optional[int] = ..., max_sample_factor: _Optional[int] = ..., seed: _Optional[int] = ..., bridge_samples: _Optional[int] = ..., max_edge_states: _Optional[int] = ...) -> None: ...
+    ik_attempts: int
+    endpoint_ik_attempts: int
+    def __init__(self, n_nodes: _Optional[int] = ..., k: _Optional[int] = ..., k_max: _Optional[int] = ..., k_step: _Optional[int] = ..., w_x: _Optional[float] = ..., w_q: _Optional[float] = ..., w_c: _Optional[float] = ..., max_joint_step: _Optional[float] = ..., max_base_step: _Optional[float] = ..., min_edge_steps: _Optional[int] = ..., ik_cost_threshold: _Optional[float] = ..., max_replans: _Optional[int] = ..., build_sigma: _Optional[float] = ..., query_sigma: _Optional[float] = ..., sigma_shrink: _Optional[float] = ..., enhance_rounds: _Optional[int] = ..., enhance_samples: _Optional[int] = ..., max_sample_factor: _Optional[int] = ..., seed: _Optional[int] = ..., bridge_samples: _Optional[int] = ..., max_edge_states: _Optional[int] = ..., ik_attempts: _Optional[int] = ..., endpoint_ik_attempts: _Optional[int] = ...) -> None: ...
 
 class BuildGraphRequest(_message.Message):
     __slots__ = ("workspace_signature",)
