@@ -552,3 +552,142 @@ impl Nlp for KeyframeNlp<'_> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::trajectory::PhaseGeometry;
+    use nalgebra::Point3;
+    use robots::{CollisionWorld, LoadOptions};
+
+    fn pr2() -> RobotModel {
+        RobotModel::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots/pr2"),
+            &LoadOptions::default(),
+        )
+        .unwrap()
+    }
+
+    fn keyframe(q: Vec<f64>, target: Point3<f64>, approach: AxisAlignment) -> KeyframeSpec {
+        KeyframeSpec {
+            target,
+            tolerance: 0.01,
+            approach: Some(approach),
+            geometry: PhaseGeometry::default(),
+            initial: q,
+        }
+    }
+
+    /// Every row `coefs . dq <= rhs(q)` linearises `rhs(q) = b - f(q)`: `coefs` must be the
+    /// gradient of `f`, so a step `h` along joint `c` changes `rhs` by `-coefs_c h`. Checked by
+    /// central differences for the position box, the approach cone (two across rows and the
+    /// facing row) and the carry's upright rows, at configurations where each row is smooth.
+    #[test]
+    fn approach_cone_and_carry_rows_match_finite_differences() {
+        let m = pr2();
+        let world = CollisionWorld::new();
+        let n = m.dof();
+        let mut q1 = m.rest().to_vec();
+        q1[3] = 0.1;
+        q1[4] = -0.3;
+        q1[5] = 0.6;
+        q1[6] = -0.4;
+        q1[7] = -1.2;
+        let mut q2 = q1.clone();
+        q2[0] = 0.3;
+        q2[2] = 0.4;
+        q2[8] = 0.5;
+        // Off-axis on purpose: the across rows are away from zero and the cone is not tight.
+        let cone = AxisAlignment {
+            ee_axis: nalgebra::Vector3::x_axis(),
+            world_axis: nalgebra::Unit::new_normalize(nalgebra::Vector3::new(0.3, -0.2, -1.0)),
+            tolerance: 0.3,
+        };
+        let problem = KeyframeProblem {
+            model: &m,
+            world: &world,
+            start: m.rest().to_vec(),
+            keyframes: vec![
+                keyframe(q1.clone(), Point3::new(0.6, -0.2, 0.8), cone),
+                keyframe(q2.clone(), Point3::new(0.9, 0.1, 0.9), cone),
+            ],
+            carries: vec![(0, 1)],
+        };
+        let scenes: Vec<PhaseScene> = problem
+            .keyframes
+            .iter()
+            .map(|k| PhaseScene::new(&world, &k.geometry, &m).unwrap())
+            .collect();
+        let mut nlp = KeyframeNlp::new(&problem, &scenes, &OptimOptions::default());
+        let x: Vec<f64> = q1.iter().chain(&q2).copied().collect();
+        let mut rows = Rows::default();
+        nlp.constraints(&x, &mut rows);
+        // Per keyframe: 6 box rows, 4 across rows and 1 facing row, then its self-collision
+        // rows (pairs within the band); after both keyframes, 4 carry rows.
+        assert!(rows.len() >= 2 * (6 + 5) + 4, "{}", rows.len());
+        // Where the second keyframe's rows start: after the first's 11 and its collision rows
+        // (those have their own finite-difference tests in collide.rs).
+        let first_only = KeyframeProblem {
+            keyframes: problem.keyframes[..1].to_vec(),
+            carries: Vec::new(),
+            ..problem.clone()
+        };
+        let mut one = KeyframeNlp::new(&first_only, &scenes[..1], &OptimOptions::default());
+        let mut first_rows = Rows::default();
+        one.constraints(&x[..n], &mut first_rows);
+        let second = first_rows.len();
+        let checked: Vec<usize> = (0..11)
+            .chain(second..second + 11)
+            .chain(rows.len() - 4..rows.len())
+            .collect();
+        let h = 1e-6;
+        let mut worst: f64 = 0.0;
+        let mut plus = Rows::default();
+        let mut minus = Rows::default();
+        for col in 0..2 * n {
+            let mut xp = x.clone();
+            let mut xm = x.clone();
+            xp[col] += h;
+            xm[col] -= h;
+            nlp.constraints(&xp, &mut plus);
+            nlp.constraints(&xm, &mut minus);
+            assert_eq!(plus.len(), rows.len());
+            for &i in &checked {
+                let (cols, coefs) = rows.row(i);
+                let analytic = cols
+                    .iter()
+                    .zip(coefs)
+                    .filter(|(c, _)| **c == col)
+                    .map(|(_, v)| *v)
+                    .sum::<f64>();
+                let numeric = -(plus.rhs(i) - minus.rhs(i)) / (2.0 * h);
+                let err = (analytic - numeric).abs();
+                assert!(
+                    err < 1e-5 * (1.0 + numeric.abs()),
+                    "row {i}, column {col}: analytic {analytic} vs numeric {numeric}"
+                );
+                worst = worst.max(err);
+            }
+        }
+        assert!(worst < 1e-5, "{worst}");
+        // The check rejects a wrong row: the facing row's gradient with its sign flipped.
+        let (cols, coefs) = rows.row(10);
+        let col = cols[coefs.iter().position(|v| v.abs() > 1e-3).unwrap()];
+        let mut xp = x.clone();
+        let mut xm = x.clone();
+        xp[col] += h;
+        xm[col] -= h;
+        nlp.constraints(&xp, &mut plus);
+        nlp.constraints(&xm, &mut minus);
+        let numeric = -(plus.rhs(10) - minus.rhs(10)) / (2.0 * h);
+        let flipped: f64 = -cols
+            .iter()
+            .zip(coefs)
+            .filter(|(c, _)| **c == col)
+            .map(|(_, v)| *v)
+            .sum::<f64>();
+        assert!((flipped - numeric).abs() > 1e-4, "{flipped} vs {numeric}");
+    }
+}
