@@ -6,7 +6,7 @@
 //! - the task: [`task`] (a scenario read and validated), [`actions`] (what each action means
 //!   geometrically, as data), [`drawer`], [`drive`];
 //! - level 1, symbolic: [`pddl`] (parse, ground) and [`search`] (best-first search whose costs
-//!   come from a [`oracle::ReachOracle`]);
+//!   come from a [`oracle::ReachOracle`]), with the geometry it costs in [`targets`];
 //! - levels 2 and 3, geometric: [`optim`] (keyframe and full-path problems and their solvers)
 //!   and [`plan`] (Algorithm 1: candidates, realisation with restarts and stance trials, graph
 //!   waypoints);
@@ -26,6 +26,7 @@ pub mod oracle;
 pub mod pddl;
 pub mod plan;
 pub mod search;
+pub mod targets;
 pub mod task;
 pub mod timing;
 pub mod trajectory;
