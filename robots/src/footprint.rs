@@ -82,6 +82,11 @@ pub fn footprint(shape: &Shape, pose: &Isometry3<f64>) -> Footprint {
             })
             .collect()
     };
+    let disc = |r: f64| Footprint::Circle {
+        cx: t.x,
+        cy: t.y,
+        r,
+    };
     match shape {
         Shape::Box { half_extents: h } => {
             if upright {
@@ -101,50 +106,32 @@ pub fn footprint(shape: &Shape, pose: &Isometry3<f64>) -> Footprint {
                 project(&corners)
             }
         }
-        Shape::Sphere { radius } => Footprint::Circle {
-            cx: t.x,
-            cy: t.y,
-            r: *radius,
-        },
+        // A sphere, and an upright cylinder or capsule, cast a disc of their radius.
+        Shape::Sphere { radius } => disc(*radius),
+        Shape::Cylinder { radius, .. } | Shape::Capsule { radius, .. } if upright => disc(*radius),
         Shape::Cylinder {
             radius,
             half_length,
         } => {
-            if upright {
-                Footprint::Circle {
-                    cx: t.x,
-                    cy: t.y,
-                    r: *radius,
-                }
-            } else {
-                let mut pts = circle_points(*radius, -half_length);
-                pts.extend(circle_points(*radius, *half_length));
-                project(&pts)
-            }
+            let mut pts = circle_points(*radius, -half_length);
+            pts.extend(circle_points(*radius, *half_length));
+            project(&pts)
         }
         Shape::Capsule {
             radius,
             half_length,
         } => {
-            if upright {
-                Footprint::Circle {
-                    cx: t.x,
-                    cy: t.y,
-                    r: *radius,
+            // The projection of a capsule is the hull of its two end discs' shadows.
+            let axis = pose.rotation * nalgebra::Vector3::z();
+            let mut xy = Vec::with_capacity(64);
+            for end in [-half_length, *half_length] {
+                let c = t + axis * end;
+                for i in 0..32 {
+                    let a = i as f64 * std::f64::consts::TAU / 32.0;
+                    xy.push((c.x + radius * a.cos(), c.y + radius * a.sin()));
                 }
-            } else {
-                // The projection of a capsule is the hull of its two end discs' shadows.
-                let axis = pose.rotation * nalgebra::Vector3::z();
-                let mut xy = Vec::with_capacity(64);
-                for end in [-half_length, *half_length] {
-                    let c = t + axis * end;
-                    for i in 0..32 {
-                        let a = i as f64 * std::f64::consts::TAU / 32.0;
-                        xy.push((c.x + radius * a.cos(), c.y + radius * a.sin()));
-                    }
-                }
-                Footprint::Polygon(convex_hull(xy))
             }
+            Footprint::Polygon(convex_hull(xy))
         }
         Shape::Convex { points } => project(points),
     }

@@ -15,6 +15,7 @@ use nalgebra::Point3;
 use reach_api::proto::reachability_client::ReachabilityClient;
 use reach_api::proto::{self, PointPair};
 use reach_core::engine::{Engine, EngineError};
+use reach_core::stop::Stop;
 
 /// A reachability cost: the graph's path cost, or `+inf` with the reason when no path exists.
 #[derive(Debug, Clone, PartialEq)]
@@ -155,7 +156,7 @@ impl ReachOracle for InProcess {
     ) -> Result<Waypoints, OracleError> {
         let r = self
             .engine
-            .query_path_anchored(start.0, goal.0, Some(start.1), Some(goal.1))
+            .query_path_anchored(start.0, goal.0, Some(start.1), Some(goal.1), &Stop::never())
             .map_err(engine_error)?;
         Ok(Waypoints {
             configurations: r.path,

@@ -16,8 +16,8 @@ use std::time::Instant;
 use nalgebra::Point3;
 
 use crate::graph::{
-    self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphSnapshot, QueryError,
-    ReachGraph, Repairs,
+    self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphSnapshot, PathAnswer,
+    QueryError, ReachGraph, Repairs,
 };
 use crate::stop::{Stop, Stopped};
 use crate::store::{PathKey, Store, StoreError, StoredPath};
@@ -79,6 +79,26 @@ pub struct PathResult {
     pub from_library: bool,
     /// Repairs the graph made for it (zero for a library answer).
     pub repairs: Repairs,
+}
+
+impl From<PathAnswer> for PathResult {
+    /// The graph's own answer (not the library's).
+    fn from(answer: PathAnswer) -> Self {
+        let PathAnswer {
+            path,
+            positions,
+            node_ids: _,
+            cost,
+            repairs,
+        } = answer;
+        Self {
+            path,
+            positions,
+            cost,
+            from_library: false,
+            repairs,
+        }
+    }
 }
 
 /// One pair's heuristic answer.
@@ -307,7 +327,7 @@ impl Engine {
             return Ok(self.library_answer(hit, reversed, t0));
         }
         stop.check().map_err(QueryError::from)?;
-        let answer = g.query_until(start, goal, stop);
+        let answer = g.query_anchored(start, goal, None, None, stop);
         self.refresh(&g);
         let answer = match answer {
             Ok(a) => a,
@@ -336,39 +356,20 @@ impl Engine {
         drop(g);
         saved?;
         self.record(t0, false);
-        Ok(PathResult {
-            path: answer.path,
-            positions: answer.positions,
-            cost: answer.cost,
-            from_library: false,
-            repairs: answer.repairs,
-        })
+        Ok(PathResult::from(answer))
     }
 
     /// A path between two given end configurations (a planner's keyframes) through the graph:
-    /// [`ReachGraph::query_anchored`]. The library is neither asked nor written: its entries
+    /// [`ReachGraph::query_anchored`], stopping when `stop` fires (see
+    /// [`Engine::query_path_until`]). The library is neither asked nor written: its entries
     /// are keyed by positions and their ends are the graph's own solutions, not these.
     ///
     /// # Errors
-    /// As [`Engine::query_path`], and [`QueryError::BadConfiguration`] for an unusable anchor.
+    /// As [`Engine::query_path`], [`QueryError::BadConfiguration`] for an unusable anchor, and
+    /// [`QueryError::Stopped`].
     ///
     /// [`QueryError::BadConfiguration`]: crate::graph::QueryError::BadConfiguration
     pub fn query_path_anchored(
-        &self,
-        start: &Point3<f64>,
-        goal: &Point3<f64>,
-        start_q: Option<&[f64]>,
-        goal_q: Option<&[f64]>,
-    ) -> Result<PathResult, EngineError> {
-        self.query_path_anchored_until(start, goal, start_q, goal_q, &Stop::never())
-    }
-
-    /// [`Engine::query_path_anchored`] that stops when `stop` fires (see
-    /// [`Engine::query_path_until`]).
-    ///
-    /// # Errors
-    /// As [`Engine::query_path_anchored`], and [`QueryError::Stopped`].
-    pub fn query_path_anchored_until(
         &self,
         start: &Point3<f64>,
         goal: &Point3<f64>,
@@ -383,7 +384,7 @@ impl Engine {
         self.queries.fetch_add(1, Ordering::Relaxed);
         let mut g = self.lock_graph();
         stop.check().map_err(QueryError::from)?;
-        let answer = g.query_anchored_until(start, goal, start_q, goal_q, stop);
+        let answer = g.query_anchored(start, goal, start_q, goal_q, stop);
         self.refresh(&g);
         drop(g);
         self.dirty.store(true, Ordering::Relaxed);
@@ -393,13 +394,7 @@ impl Engine {
             }
         })?;
         self.record(t0, false);
-        Ok(PathResult {
-            path: answer.path,
-            positions: answer.positions,
-            cost: answer.cost,
-            from_library: false,
-            repairs: answer.repairs,
-        })
+        Ok(PathResult::from(answer))
     }
 
     /// The library's answer to `start -> goal`, if it holds one: validation and one store

@@ -564,46 +564,21 @@ impl ReachGraph {
         start: &Point3<f64>,
         goal: &Point3<f64>,
     ) -> Result<PathAnswer, QueryError> {
-        self.query_anchored_until(start, goal, None, None, &Stop::never())
+        self.query_anchored(start, goal, None, None, &Stop::never())
     }
 
-    /// [`Self::query`] that stops when `stop` fires: it is checked between edge checks and
-    /// between the states of each edge check, so the query ends within one state check (or one
-    /// IK solve of an endpoint) of it, with [`QueryError::Stopped`].
-    ///
-    /// # Errors
-    /// As [`Self::query`], and [`QueryError::Stopped`].
-    pub fn query_until(
-        &mut self,
-        start: &Point3<f64>,
-        goal: &Point3<f64>,
-        stop: &Stop,
-    ) -> Result<PathAnswer, QueryError> {
-        self.query_anchored_until(start, goal, None, None, stop)
-    }
-
-    /// [`Self::query`] with the path's end configurations given (a planner's solved keyframes):
-    /// an anchored end is joined to the graph as it is, instead of by a fresh IK solution that
-    /// may stand anywhere round the point. An anchor must put the end effector within
+    /// [`Self::query`] with the path's end configurations given (a planner's solved keyframes),
+    /// stopping when `stop` fires. An anchored end is joined to the graph as it is, instead of
+    /// by a fresh IK solution that may stand anywhere round the point; `None` ends are joined as
+    /// [`Self::query`] joins them. An anchor must put the end effector within
     /// [`ANCHOR_TOLERANCE`] of its point, respect the joint limits and be collision-free.
+    /// `stop` is checked between edge checks and between the states of each edge check, so the
+    /// query ends within one state check (or one IK solve of an endpoint) of it.
     ///
     /// # Errors
-    /// As [`Self::query`], and [`QueryError::BadConfiguration`] for an unusable anchor.
+    /// As [`Self::query`], [`QueryError::BadConfiguration`] for an unusable anchor, and
+    /// [`QueryError::Stopped`].
     pub fn query_anchored(
-        &mut self,
-        start: &Point3<f64>,
-        goal: &Point3<f64>,
-        start_q: Option<&[f64]>,
-        goal_q: Option<&[f64]>,
-    ) -> Result<PathAnswer, QueryError> {
-        self.query_anchored_until(start, goal, start_q, goal_q, &Stop::never())
-    }
-
-    /// [`Self::query_anchored`] that stops when `stop` fires (see [`Self::query_until`]).
-    ///
-    /// # Errors
-    /// As [`Self::query_anchored`], and [`QueryError::Stopped`].
-    pub fn query_anchored_until(
         &mut self,
         start: &Point3<f64>,
         goal: &Point3<f64>,

@@ -350,7 +350,7 @@ impl ReachService {
             let engine = Arc::clone(&self.engine);
             let stop = stop.clone();
             let result = blocking("QueryPath", move || {
-                engine.query_path_anchored_until(
+                engine.query_path_anchored(
                     &start,
                     &goal,
                     start_q.as_deref(),

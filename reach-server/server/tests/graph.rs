@@ -9,6 +9,7 @@ use std::sync::Arc;
 use nalgebra::Point3;
 use reach_core::engine::EngineError;
 use reach_core::graph::{NodeOrigin, QueryError, ReachGraph};
+use reach_core::stop::Stop;
 use reach_core::store::{MemoryStore, PathKey, Store};
 use reach_core::{Engine, Workspace};
 use reach_store::SledStore;
@@ -349,7 +350,13 @@ fn anchored_query_runs_between_the_given_configurations() {
     let at = |k: usize| Point3::from(plain.positions[k]);
     for (i, j) in [(1, plain.path.len() - 2), (1, 2)] {
         let anchored = g
-            .query_anchored(&at(i), &at(j), Some(&plain.path[i]), Some(&plain.path[j]))
+            .query_anchored(
+                &at(i),
+                &at(j),
+                Some(&plain.path[i]),
+                Some(&plain.path[j]),
+                &Stop::never(),
+            )
             .unwrap_or_else(|e| panic!("{i} -> {j}: {e}"));
         assert_eq!(anchored.path.first(), Some(&plain.path[i]));
         assert_eq!(anchored.path.last(), Some(&plain.path[j]));
@@ -360,18 +367,24 @@ fn anchored_query_runs_between_the_given_configurations() {
     // Anchors that cannot be used say which and why.
     let mut off = plain.path[i].clone();
     off[0] += 0.3;
-    let e = g.query_anchored(&pa, &pb, Some(&off), None).unwrap_err();
+    let e = g
+        .query_anchored(&pa, &pb, Some(&off), None, &Stop::never())
+        .unwrap_err();
     assert!(
         matches!(&e, QueryError::BadConfiguration { field, reason }
             if field == "start_configuration" && reason.contains("from the point")),
         "{e}"
     );
     let short = vec![0.0; 3];
-    let e = g.query_anchored(&pa, &pb, None, Some(&short)).unwrap_err();
+    let e = g
+        .query_anchored(&pa, &pb, None, Some(&short), &Stop::never())
+        .unwrap_err();
     assert!(e.to_string().contains("goal_configuration"), "{e}");
     let mut wild = plain.path[j].clone();
     wild[5] = 1e3;
-    let e = g.query_anchored(&pa, &pb, None, Some(&wild)).unwrap_err();
+    let e = g
+        .query_anchored(&pa, &pb, None, Some(&wild), &Stop::never())
+        .unwrap_err();
     assert!(e.to_string().contains("limits"), "{e}");
 }
 
@@ -389,7 +402,13 @@ fn anchored_ends_do_not_pile_up_in_the_graph() {
     // seed): each answer runs between the anchors, and the graph does not grow by them.
     for _ in 0..40 {
         let r = g
-            .query_anchored(&pa, &pb, Some(&plain.path[i]), Some(&plain.path[j]))
+            .query_anchored(
+                &pa,
+                &pb,
+                Some(&plain.path[i]),
+                Some(&plain.path[j]),
+                &Stop::never(),
+            )
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(r.path.first(), Some(&plain.path[i]));
         assert_eq!(r.path.last(), Some(&plain.path[j]));
@@ -446,7 +465,7 @@ fn a_motion_over_the_state_cap_is_refused_not_coarsened() {
 
 #[test]
 fn a_stopped_query_says_why_and_stores_nothing() {
-    use reach_core::stop::{Stop, Stopped};
+    use reach_core::stop::Stopped;
     let ws = workspace(WALLED);
     let engine = Engine::open(Arc::clone(&ws), Arc::new(MemoryStore::new())).unwrap();
     engine.build(&mut |_| {}).unwrap();
@@ -490,7 +509,7 @@ fn a_stopped_query_says_why_and_stores_nothing() {
 
 #[test]
 fn a_query_cancelled_while_it_runs_stops() {
-    use reach_core::stop::{Stop, Stopped};
+    use reach_core::stop::Stopped;
     // Edge checks at 0.1 mm / 0.1 mrad: the query runs long enough to be cancelled in the middle.
     let ws = workspace(&WALLED.replace(
         "seed = 3\n",

@@ -23,7 +23,7 @@ use super::{Failure, FailureLevel, PlanAction, guided, waypoints};
 use crate::actions::{self, Holding};
 use crate::drawer;
 use crate::optim::{self, KeyframeProblem, KeyframeSpec, PathPhase, PathProblem};
-use crate::trajectory::{Attachment, Touch, TouchAt, Trajectory};
+use crate::trajectory::{Attachment, PhaseGeometry, Touch, TouchAt, Trajectory};
 use crate::verify;
 
 /// One attempt. A [`Restart`] of keyframe `k` seeds its IK guess from a random heading (seeded
@@ -219,6 +219,28 @@ struct Piece {
     at_keyframe: bool,
 }
 
+impl Piece {
+    /// A guided piece of `action`: it moves through `points` in `geometry`, ending at `end`.
+    fn guided(
+        action: usize,
+        end: Vec<f64>,
+        geometry: PhaseGeometry,
+        points: Vec<Vec<f64>>,
+        at_keyframe: bool,
+    ) -> Self {
+        Self {
+            action,
+            end,
+            phase: PathPhase {
+                geometry,
+                waypoints: points,
+                fixed: true,
+            },
+            at_keyframe,
+        }
+    }
+}
+
 /// The phases' worlds and the path problem, from the solved keyframes.
 struct Worlds {
     /// In path order.
@@ -275,16 +297,13 @@ fn phase_worlds(ctx: &Ctx<'_>, mut keyframes: Vec<Vec<f64>>) -> Result<Worlds, B
             if let Some(last) = points.last() {
                 keyframes[k] = last.clone();
             }
-            pieces.push(Piece {
-                action: k,
-                end: keyframes[k].clone(),
-                phase: PathPhase {
-                    geometry,
-                    waypoints: points,
-                    fixed: true,
-                },
-                at_keyframe: true,
-            });
+            pieces.push(Piece::guided(
+                k,
+                keyframes[k].clone(),
+                geometry,
+                points,
+                true,
+            ));
         } else {
             let geometry = walk.geometry(task, ctx.drawer, touch, false);
             let names: Vec<&str> = geometry.touch.iter().map(|t| t.body.as_str()).collect();
@@ -321,16 +340,7 @@ fn phase_worlds(ctx: &Ctx<'_>, mut keyframes: Vec<Vec<f64>>) -> Result<Worlds, B
             });
             if let Some(points) = retreat {
                 let end = points[points.len() - 1].clone();
-                pieces.push(Piece {
-                    action: k,
-                    end,
-                    phase: PathPhase {
-                        geometry: geometry.clone(),
-                        waypoints: points,
-                        fixed: true,
-                    },
-                    at_keyframe: false,
-                });
+                pieces.push(Piece::guided(k, end, geometry.clone(), points, false));
             }
             let free_end = approach
                 .as_ref()
@@ -346,16 +356,13 @@ fn phase_worlds(ctx: &Ctx<'_>, mut keyframes: Vec<Vec<f64>>) -> Result<Worlds, B
                 at_keyframe: approach.is_none(),
             });
             if let Some(points) = approach {
-                pieces.push(Piece {
-                    action: k,
-                    end: keyframes[k].clone(),
-                    phase: PathPhase {
-                        geometry,
-                        waypoints: points,
-                        fixed: true,
-                    },
-                    at_keyframe: true,
-                });
+                pieces.push(Piece::guided(
+                    k,
+                    keyframes[k].clone(),
+                    geometry,
+                    points,
+                    true,
+                ));
             }
         }
         state.update(model, &keyframes[k]);

@@ -176,6 +176,31 @@ pub struct Issue {
     pub depth: f64,
 }
 
+impl Issue {
+    /// An issue found at one location `at` (segment start, fraction along it), ending there
+    /// until a later state carries it on.
+    fn starting(
+        kind: IssueKind,
+        phase: usize,
+        at: (usize, f64),
+        base_xy: [f64; 2],
+        message: String,
+        depth: f64,
+    ) -> Self {
+        Self {
+            kind,
+            phase,
+            point_index: at.0,
+            t: at.1,
+            until_point: at.0,
+            until_t: at.1,
+            message,
+            base_xy,
+            depth,
+        }
+    }
+}
+
 impl fmt::Display for Issue {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
@@ -813,17 +838,29 @@ impl Recorder {
         base_xy: [f64; 2],
         message: String,
     ) {
-        self.out.push(Issue {
-            kind,
-            phase,
-            point_index: at.0,
-            t: at.1,
-            until_point: at.0,
-            until_t: at.1,
-            message,
-            base_xy,
-            depth: 0.0,
-        });
+        self.out
+            .push(Issue::starting(kind, phase, at, base_xy, message, 0.0));
+    }
+
+    /// The open stretch of `key` (a collision's when `of_cause` is false, a state failure's
+    /// when it is true) that the previous state left open, carried on to `at` with `depth`.
+    fn carry_on(
+        &mut self,
+        key: &str,
+        of_cause: bool,
+        at: (usize, f64),
+        depth: f64,
+    ) -> Option<&mut Open> {
+        let seq = self.seq;
+        let o = self
+            .open
+            .iter_mut()
+            .find(|o| o.key == key && o.last_seq + 1 >= seq && o.cause.is_some() == of_cause)?;
+        o.last_seq = seq;
+        o.issue.until_point = at.0;
+        o.issue.until_t = at.1;
+        o.issue.depth = o.issue.depth.max(depth);
+        Some(o)
     }
 
     /// An issue that merges with the same `key` at the previous state (or segment).
@@ -841,30 +878,12 @@ impl Recorder {
         self.seq += 1;
         let seq = self.seq;
         let family = key.split('/').next().unwrap_or(key).to_string();
-        if let Some(o) = self
-            .open
-            .iter_mut()
-            .find(|o| o.key == family && o.last_seq + 1 >= seq && o.cause.is_none())
-        {
-            o.last_seq = seq;
-            o.issue.until_point = at.0;
-            o.issue.until_t = at.1;
-            o.issue.depth = o.issue.depth.max(depth);
+        if self.carry_on(&family, false, at, depth).is_some() {
             return;
         }
         self.open.push(Open {
             key: family,
-            issue: Issue {
-                kind,
-                phase,
-                point_index: at.0,
-                t: at.1,
-                until_point: at.0,
-                until_t: at.1,
-                message,
-                base_xy,
-                depth,
-            },
+            issue: Issue::starting(kind, phase, at, base_xy, message, depth),
             last_seq: seq,
             links: Vec::new(),
             worst: (0.0, 0.0),
@@ -896,15 +915,7 @@ impl Recorder {
                 } => (*value, (lower - value).max(value - upper)),
                 _ => (0.0, 0.0),
             };
-            if let Some(o) = self
-                .open
-                .iter_mut()
-                .find(|o| o.key == key && o.last_seq + 1 >= seq && o.cause.is_some())
-            {
-                o.last_seq = seq;
-                o.issue.until_point = at.0;
-                o.issue.until_t = at.1;
-                o.issue.depth = o.issue.depth.max(depth);
+            if let Some(o) = self.carry_on(&key, true, at, depth) {
                 if let Some(l) = link
                     && !o.links.contains(&l)
                 {
@@ -917,17 +928,7 @@ impl Recorder {
             }
             self.open.push(Open {
                 key,
-                issue: Issue {
-                    kind: cause.kind(),
-                    phase,
-                    point_index: at.0,
-                    t: at.1,
-                    until_point: at.0,
-                    until_t: at.1,
-                    message: String::new(),
-                    base_xy,
-                    depth,
-                },
+                issue: Issue::starting(cause.kind(), phase, at, base_xy, String::new(), depth),
                 last_seq: seq,
                 links: link.into_iter().collect(),
                 worst: excess,
