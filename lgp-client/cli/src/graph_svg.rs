@@ -15,7 +15,9 @@ use reach_core::graph::GraphSnapshot;
 use robots::Scene;
 use robots::scene::BodyKind;
 
-use crate::svg::{Bounds, View, draw_grid, draw_scale_bar, draw_scene, esc, scene_items};
+use crate::svg::{
+    Bounds, View, draw_grid, draw_scale_bar, draw_scene, esc, open_document, scene_items,
+};
 
 /// Longest side of one panel's map, pixels.
 const PANEL_PX: f64 = 560.0;
@@ -205,19 +207,7 @@ pub fn graph_svg(
     };
 
     let mut s = String::with_capacity(64 * 1024);
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#,
-        w = width.ceil(),
-        h = height.ceil()
-    );
-    let _ = writeln!(s, "<title>{}</title>", esc(title));
-    let _ = writeln!(
-        s,
-        r##"<rect x="0" y="0" width="{:.0}" height="{:.0}" fill="#ffffff"/>"##,
-        width.ceil(),
-        height.ceil()
-    );
+    open_document(&mut s, width, height, title);
     let _ = writeln!(
         s,
         r##"<text class="title" x="{PAD:.1}" y="24" font-size="16" font-weight="bold" fill="#111111">{}</text>"##,

@@ -14,7 +14,7 @@ use std::path::Path;
 
 use nalgebra::Isometry3;
 use robots::footprint::{Footprint, footprint};
-use robots::scene::Colour;
+use robots::scene::{Body, Colour};
 use robots::{Scene, Shape};
 
 use lgp::trajectory::Trajectory;
@@ -77,19 +77,7 @@ pub fn plan_svg(
     let height = view.oy + map_h + BOTTOM_H;
 
     let mut s = String::with_capacity(16 * 1024);
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#,
-        w = width.ceil(),
-        h = height.ceil()
-    );
-    let _ = writeln!(s, "<title>{}</title>", esc(title));
-    let _ = writeln!(
-        s,
-        r##"<rect x="0" y="0" width="{:.0}" height="{:.0}" fill="#ffffff"/>"##,
-        width.ceil(),
-        height.ceil()
-    );
+    open_document(&mut s, width, height, title);
 
     draw_grid(&mut s, &view, &bounds);
     draw_scene(&mut s, &view, &items);
@@ -316,6 +304,24 @@ impl Bounds {
     }
 }
 
+/// The opening of an SVG document of `width` x `height` pixels (rounded up): the `<svg>`
+/// element, its `<title>` and a white background.
+pub(crate) fn open_document(s: &mut String, width: f64, height: f64, title: &str) {
+    let _ = writeln!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w:.0}" height="{h:.0}" viewBox="0 0 {w:.0} {h:.0}" font-family="Helvetica, Arial, sans-serif">"#,
+        w = width.ceil(),
+        h = height.ceil()
+    );
+    let _ = writeln!(s, "<title>{}</title>", esc(title));
+    let _ = writeln!(
+        s,
+        r##"<rect x="0" y="0" width="{:.0}" height="{:.0}" fill="#ffffff"/>"##,
+        width.ceil(),
+        height.ceil()
+    );
+}
+
 /// The map frame and its metre grid with axis labels.
 pub(crate) fn draw_grid(s: &mut String, view: &View, b: &Bounds) {
     let map_w = b.width() * view.scale;
@@ -448,26 +454,18 @@ pub(crate) fn scene_items(scene: &Scene) -> Vec<Item> {
                 footprint: footprint(shape, pose),
             }
         };
-    let mut items = Vec::new();
-    for b in &scene.bodies {
-        items.push(item(
+    let body_item = |b: &Body| {
+        item(
             &b.name,
             b.kind.as_str(),
             &b.shape,
             &b.world_from_body,
             &b.colour,
-        ));
-    }
+        )
+    };
+    let mut items: Vec<Item> = scene.bodies.iter().map(body_item).collect();
     for c in &scene.cabinets {
-        for p in &c.parts {
-            items.push(item(
-                &p.name,
-                p.kind.as_str(),
-                &p.shape,
-                &p.world_from_body,
-                &p.colour,
-            ));
-        }
+        items.extend(c.parts.iter().map(body_item));
         let d = &c.drawer;
         let bodies = scene.drawer_bodies(d, d.opening);
         for ((body, colour), kind) in bodies

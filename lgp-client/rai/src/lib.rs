@@ -409,58 +409,72 @@ impl Cursor<'_> {
 
     /// A `{ ... }` block; the cursor is on `{`.
     fn block(&mut self, depth: usize) -> Result<Vec<Attribute>, RaiError> {
-        let open = self.line;
         if depth > MAX_DEPTH {
-            return Err(self.syntax(open, "blocks { } are nested too deeply"));
+            return Err(self.syntax(self.line, "blocks { } are nested too deeply"));
         }
+        self.sequence(
+            ('}', &[',', ';']),
+            "unclosed '{': no matching '}' before the end of the file",
+            "an attribute name",
+            |p, line| {
+                let key = p.word();
+                p.skip_inline_ws();
+                let value = match p.peek() {
+                    Some('=' | ':') => {
+                        p.bump();
+                        p.skip_ws();
+                        p.value(&key, line, depth)?
+                    }
+                    Some('{' | '[' | '<' | '"' | '\'') => p.value(&key, line, depth)?,
+                    Some('(') => {
+                        return Err(p.syntax(
+                            line,
+                            format!(
+                                "'(' after attribute '{key}': only a frame names a parent, \
+                                 before its '{{'"
+                            ),
+                        ));
+                    }
+                    _ => Value::Flag,
+                };
+                Ok(Attribute { key, value, line })
+            },
+        )
+    }
+
+    /// The items of a bracketed sequence; the cursor is on its opening character. `close` (the
+    /// closing character and the separators skipped between items) ends it; any other delimiter
+    /// where an item should start is an error that names `what` was expected; `item` reads one
+    /// item, which starts on the line it is given. `unclosed` is the error when the file ends
+    /// first (on the opening line).
+    fn sequence<T>(
+        &mut self,
+        (close, separators): (char, &[char]),
+        unclosed: &str,
+        what: &str,
+        mut item: impl FnMut(&mut Self, usize) -> Result<T, RaiError>,
+    ) -> Result<Vec<T>, RaiError> {
+        let open = self.line;
         self.bump();
         let mut out = Vec::new();
         loop {
             self.skip_ws();
             let line = self.line;
             match self.peek() {
-                None => {
-                    return Err(self.syntax(
-                        open,
-                        "unclosed '{': no matching '}' before the end of the file",
-                    ));
-                }
-                Some('}') => {
+                None => return Err(self.syntax(open, unclosed)),
+                Some(c) if c == close => {
                     self.bump();
                     return Ok(out);
                 }
-                Some(',' | ';') => {
+                Some(c) if separators.contains(&c) => {
                     self.bump();
                 }
                 Some(c) if is_delimiter(c) => {
-                    return Err(self.syntax(
-                        line,
-                        format!("expected an attribute name, found {}", found(Some(c))),
-                    ));
+                    return Err(
+                        self.syntax(line, format!("expected {what}, found {}", found(Some(c))))
+                    );
                 }
-                Some(_) => {
-                    let key = self.word();
-                    self.skip_inline_ws();
-                    let value = match self.peek() {
-                        Some('=' | ':') => {
-                            self.bump();
-                            self.skip_ws();
-                            self.value(&key, line, depth)?
-                        }
-                        Some('{' | '[' | '<' | '"' | '\'') => self.value(&key, line, depth)?,
-                        Some('(') => {
-                            return Err(self.syntax(
-                                line,
-                                format!(
-                                    "'(' after attribute '{key}': only a frame names a parent, \
-                                     before its '{{'"
-                                ),
-                            ));
-                        }
-                        _ => Value::Flag,
-                    };
-                    out.push(Attribute { key, value, line });
-                }
+                Some(_) => out.push(item(self, line)?),
             }
         }
     }
@@ -525,68 +539,31 @@ impl Cursor<'_> {
 
     /// A `[ ... ]` list of numbers; the cursor is on `[`.
     fn list(&mut self) -> Result<Vec<f64>, RaiError> {
-        let open = self.line;
-        self.bump();
-        let mut out = Vec::new();
-        loop {
-            self.skip_ws();
-            let line = self.line;
-            match self.peek() {
-                None => return Err(self.syntax(open, "unclosed '[': no matching ']'")),
-                Some(']') => {
-                    self.bump();
-                    return Ok(out);
-                }
-                Some(',' | ';') => {
-                    self.bump();
-                }
-                Some(c) if is_delimiter(c) => {
-                    return Err(self.syntax(
+        self.sequence(
+            (']', &[',', ';']),
+            "unclosed '[': no matching ']'",
+            "a number in the list",
+            |p, line| {
+                let word = p.word();
+                match word.parse::<f64>() {
+                    Ok(v) if v.is_finite() => Ok(v),
+                    _ => Err(p.syntax(
                         line,
-                        format!("expected a number in the list, found {}", found(Some(c))),
-                    ));
+                        format!("expected a finite number in the list, found '{word}'"),
+                    )),
                 }
-                Some(_) => {
-                    let word = self.word();
-                    match word.parse::<f64>() {
-                        Ok(v) if v.is_finite() => out.push(v),
-                        _ => {
-                            return Err(self.syntax(
-                                line,
-                                format!("expected a finite number in the list, found '{word}'"),
-                            ));
-                        }
-                    }
-                }
-            }
-        }
+            },
+        )
     }
 
     /// A `( ... )` parent list; the cursor is on `(`.
     fn parents(&mut self) -> Result<Vec<String>, RaiError> {
-        let open = self.line;
-        self.bump();
-        let mut out = Vec::new();
-        loop {
-            self.skip_ws();
-            match self.peek() {
-                None => return Err(self.syntax(open, "unclosed '(': no matching ')'")),
-                Some(')') => {
-                    self.bump();
-                    return Ok(out);
-                }
-                Some(',') => {
-                    self.bump();
-                }
-                Some(c) if is_delimiter(c) => {
-                    return Err(self.syntax(
-                        self.line,
-                        format!("expected a parent frame name, found {}", found(Some(c))),
-                    ));
-                }
-                Some(_) => out.push(self.word()),
-            }
-        }
+        self.sequence(
+            (')', &[',']),
+            "unclosed '(': no matching ')'",
+            "a parent frame name",
+            |p, _| Ok(p.word()),
+        )
     }
 }
 

@@ -32,7 +32,7 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use robots::collision::in_collision;
 use robots::model::BASE_DOF;
-use robots::{FkState, IkOptions, IkSolver};
+use robots::{FkState, IkOptions, IkSolution, IkSolver};
 use serde::{Deserialize, Serialize};
 
 use crate::params::GraphParams;
@@ -1158,6 +1158,42 @@ impl ReachGraph {
         joined
     }
 
+    /// One Gaussian sample around `centre` (three draws from `normal`) and, when it lies in the
+    /// workspace box and outside every body, its IK solution (one more draw for the IK seed):
+    /// the sampling step the paper's node enhancement and the edge bridge share.
+    fn gaussian_ik(
+        &self,
+        centre: &Point3<f64>,
+        normal: &Normal<f64>,
+        options: &IkOptions,
+        rng: &mut SmallRng,
+    ) -> Option<(Point3<f64>, IkSolution)> {
+        let y = centre
+            + nalgebra::Vector3::new(normal.sample(rng), normal.sample(rng), normal.sample(rng));
+        if !self.ws.params().contains(&y) || self.ws.world().body_containing(&y, 0.0).is_some() {
+            return None;
+        }
+        let seed = rng.random::<u64>();
+        let sol = IkSolver::new(self.ws.model(), self.ws.world())
+            .solve(&y, options, seed)
+            .ok()?;
+        Some((y, sol))
+    }
+
+    /// Whether the motion `qa -> qb` is collision-free, counted as one edge check of this
+    /// repair and of the graph's life.
+    fn counted_free(
+        &mut self,
+        qa: &[f64],
+        qb: &[f64],
+        repairs: &mut Repairs,
+        stop: &Stop,
+    ) -> Result<bool, Stopped> {
+        repairs.edges_checked += 1;
+        self.counters.edges_checked += 1;
+        Ok(self.check_motion_up_to(qa, qb, None, stop)?.is_none())
+    }
+
     /// After removing the colliding edge `a - b`, looks for a detour: Gaussian samples around the
     /// midpoint of the two end-effector positions, each solved by IK seeded with the midpoint of
     /// the two configurations, kept when the motions to both `a` and `b` are free;
@@ -1186,33 +1222,11 @@ impl ReachGraph {
             ..IkOptions::default()
         };
         for _ in 0..p.bridge_samples {
-            let y = centre
-                + nalgebra::Vector3::new(
-                    normal.sample(rng),
-                    normal.sample(rng),
-                    normal.sample(rng),
-                );
-            if !p.contains(&y) || self.ws.world().body_containing(&y, 0.0).is_some() {
-                continue;
-            }
-            let seed = rng.random::<u64>();
-            let Ok(sol) = IkSolver::new(self.ws.model(), self.ws.world()).solve(&y, &options, seed)
-            else {
+            let Some((y, sol)) = self.gaussian_ik(&centre, &normal, &options, rng) else {
                 continue;
             };
-            repairs.edges_checked += 1;
-            self.counters.edges_checked += 1;
-            if self
-                .check_motion_up_to(&na.q, &sol.q, None, stop)?
-                .is_some()
-            {
-                continue;
-            }
-            repairs.edges_checked += 1;
-            self.counters.edges_checked += 1;
-            if self
-                .check_motion_up_to(&sol.q, &nb.q, None, stop)?
-                .is_some()
+            if !self.counted_free(&na.q, &sol.q, repairs, stop)?
+                || !self.counted_free(&sol.q, &nb.q, repairs, stop)?
             {
                 continue;
             }
@@ -1359,29 +1373,12 @@ impl ReachGraph {
             };
             let mut best: Option<(Point3<f64>, Vec<f64>, f64)> = None;
             for _ in 0..p.enhance_samples {
-                let y = node.point()
-                    + nalgebra::Vector3::new(
-                        normal.sample(rng),
-                        normal.sample(rng),
-                        normal.sample(rng),
-                    );
-                if !p.contains(&y) || self.ws.world().body_containing(&y, 0.0).is_some() {
-                    continue;
-                }
-                let seed = rng.random::<u64>();
-                let Ok(sol) =
-                    IkSolver::new(self.ws.model(), self.ws.world()).solve(&y, &options, seed)
-                else {
+                let Some((y, sol)) = self.gaussian_ik(&node.point(), &normal, &options, rng) else {
                     continue;
                 };
                 match mode {
                     Enhance::Bridge => {
-                        repairs.edges_checked += 1;
-                        self.counters.edges_checked += 1;
-                        if self
-                            .check_motion_up_to(&node.q, &sol.q, None, stop)?
-                            .is_some()
-                        {
+                        if !self.counted_free(&node.q, &sol.q, repairs, stop)? {
                             continue;
                         }
                         let j = self.add_node(y, sol.q, sol.cost, NodeOrigin::Enhanced);

@@ -5,7 +5,7 @@ use robots::ik::{AxisAlignment, damped_least_squares};
 use robots::{FkState, IkOptions, IkSolver, RobotModel};
 
 use super::collide::{Collider, Need, PhaseScene};
-use super::sqp::{self, Nlp, QuadCost, Rows};
+use super::sqp::{self, Nlp, Objective, QuadCost, Rows};
 use super::{
     KeyframeProblem, KeyframeSolution, KeyframeSpec, LEVEL_TOLERANCE, OptimFailure, OptimOptions,
     check_options, check_q, trust_scale, unwrap_yaw, weights,
@@ -334,10 +334,7 @@ struct KeyframeNlp<'a> {
     state: FkState,
     jac: Matrix3xX<f64>,
     rjac: Matrix3xX<f64>,
-    cost: QuadCost,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-    scale: Vec<f64>,
+    objective: Objective,
     margin: f64,
     band: f64,
 }
@@ -383,28 +380,41 @@ impl<'a> KeyframeNlp<'a> {
             state: FkState::new(model),
             jac: Matrix3xX::zeros(n),
             rjac: Matrix3xX::zeros(n),
-            cost,
-            lower,
-            upper,
-            scale,
+            objective: Objective {
+                cost,
+                lower,
+                upper,
+                trust_scale: scale,
+            },
             margin: options.margin,
             band: options.band,
         }
     }
 }
 
+/// Two unit vectors that with `w` (a unit vector) make a right-handed orthonormal frame: the
+/// axes across which an approach cone about `w` is measured.
+fn cone_basis(w: &Vector3<f64>) -> [Vector3<f64>; 2] {
+    let helper = if w.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = w.cross(&helper).normalize();
+    let e2 = w.cross(&e1);
+    [e1, e2]
+}
+
+/// The bound on each of the two components of the end-effector axis across the cone axis that
+/// keeps it within `angle` of the axis (a square inscribed in the cone's circle; `angle` capped
+/// at a right angle).
+fn cone_half_width(angle: f64) -> f64 {
+    angle.min(std::f64::consts::FRAC_PI_2).sin() / 2f64.sqrt()
+}
+
 impl Nlp for KeyframeNlp<'_> {
-    fn cost(&self) -> &QuadCost {
-        &self.cost
-    }
-    fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-    fn upper(&self) -> &[f64] {
-        &self.upper
-    }
-    fn trust_scale(&self) -> &[f64] {
-        &self.scale
+    fn objective(&self) -> &Objective {
+        &self.objective
     }
 
     fn constraints(&mut self, x: &[f64], rows: &mut Rows) {
@@ -436,14 +446,8 @@ impl Nlp for KeyframeNlp<'_> {
                 let u = self.state.ee_pose(model).rotation * al.ee_axis.into_inner();
                 let w = al.world_axis.into_inner();
                 self.state.ee_rotation_jacobian(model, &mut self.rjac);
-                let helper = if w.x.abs() < 0.9 {
-                    Vector3::x()
-                } else {
-                    Vector3::y()
-                };
-                let e1 = w.cross(&helper).normalize();
-                let e2 = w.cross(&e1);
-                let s = (0.9 * al.tolerance).min(std::f64::consts::FRAC_PI_2).sin() / 2f64.sqrt();
+                let [e1, e2] = cone_basis(&w);
+                let s = cone_half_width(0.9 * al.tolerance);
                 let rjac = &self.rjac;
                 let grad = |v: Vector3<f64>| -> Vec<f64> {
                     (0..n)
@@ -514,15 +518,8 @@ impl Nlp for KeyframeNlp<'_> {
                     let u = self.state.ee_pose(model).rotation * al.ee_axis.into_inner();
                     let w = al.world_axis.into_inner();
                     self.state.ee_rotation_jacobian(model, &mut self.rjac);
-                    let helper = if w.x.abs() < 0.9 {
-                        Vector3::x()
-                    } else {
-                        Vector3::y()
-                    };
-                    let e1 = w.cross(&helper).normalize();
-                    let e2 = w.cross(&e1);
-                    let s =
-                        (0.8 * al.tolerance).min(std::f64::consts::FRAC_PI_2).sin() / 2f64.sqrt();
+                    let [e1, e2] = cone_basis(&w);
+                    let s = cone_half_width(0.8 * al.tolerance);
                     for axis in [e1, e2] {
                         let val = axis.dot(&u);
                         let v = u.cross(&axis);

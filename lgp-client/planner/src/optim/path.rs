@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use robots::{ProximityOther, RobotModel};
 
 use super::collide::{Collider, Contact, Need, PhaseScene, Relaxed, pieces};
-use super::sqp::{self, Nlp, QuadCost, Rows};
+use super::sqp::{self, Nlp, Objective, QuadCost, Rows};
 use super::{
     OptimFailure, OptimOptions, PathProblem, check_options, check_q, trust_scale, unwrap_yaw,
     weights,
@@ -736,10 +736,7 @@ struct PhaseNlp<'a> {
     /// The fixed ends.
     first: Vec<f64>,
     last: Vec<f64>,
-    cost: QuadCost,
-    lower: Vec<f64>,
-    upper: Vec<f64>,
-    scale: Vec<f64>,
+    objective: Objective,
     margin: f64,
     band: f64,
     /// Carried-object bounds per interior step (empty when nothing is carried).
@@ -839,10 +836,12 @@ impl<'a> PhaseNlp<'a> {
             steps,
             first: points[0].clone(),
             last: points[steps].clone(),
-            cost,
-            lower,
-            upper,
-            scale,
+            objective: Objective {
+                cost,
+                lower,
+                upper,
+                trust_scale: scale,
+            },
             margin: options.margin,
             band: options.band,
             object,
@@ -864,17 +863,8 @@ impl PhaseNlp<'_> {
 }
 
 impl Nlp for PhaseNlp<'_> {
-    fn cost(&self) -> &QuadCost {
-        &self.cost
-    }
-    fn lower(&self) -> &[f64] {
-        &self.lower
-    }
-    fn upper(&self) -> &[f64] {
-        &self.upper
-    }
-    fn trust_scale(&self) -> &[f64] {
-        &self.scale
+    fn objective(&self) -> &Objective {
+        &self.objective
     }
 
     fn constraints(&mut self, x: &[f64], rows: &mut Rows) {

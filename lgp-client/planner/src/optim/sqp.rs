@@ -151,19 +151,27 @@ impl QuadCost {
 
 /// A nonlinear program with an exactly quadratic cost and linearisable constraints.
 pub(crate) trait Nlp {
-    /// The cost.
-    fn cost(&self) -> &QuadCost;
-    /// Lower bounds of the variables (`-inf` allowed).
-    fn lower(&self) -> &[f64];
-    /// Upper bounds of the variables (`+inf` allowed).
-    fn upper(&self) -> &[f64];
-    /// Per-variable trust-region scale (the box is `radius * scale`).
-    fn trust_scale(&self) -> &[f64];
+    /// The cost, the variables' box and the trust region's scale.
+    fn objective(&self) -> &Objective;
     /// Constraint rows linearised at `x` (in the step `d`), written into `rows`.
     fn constraints(&mut self, x: &[f64], rows: &mut Rows);
     /// Second-order correction of a trial point (e.g. a Gauss-Newton step back onto equality
     /// constraints the linearisation left by curvature). Default: none.
     fn correct(&mut self, _x: &mut [f64]) {}
+}
+
+/// The fixed part of an [`Nlp`]: its quadratic cost, the box the variables stay in and the
+/// per-variable scale of the trust region.
+#[derive(Debug, Clone)]
+pub(crate) struct Objective {
+    /// The cost.
+    pub(crate) cost: QuadCost,
+    /// Lower bounds of the variables (`-inf` allowed).
+    pub(crate) lower: Vec<f64>,
+    /// Upper bounds of the variables (`+inf` allowed).
+    pub(crate) upper: Vec<f64>,
+    /// Per-variable trust-region scale (the box is `radius * scale`).
+    pub(crate) trust_scale: Vec<f64>,
 }
 
 /// What the SQP ended with.
@@ -181,12 +189,12 @@ pub(crate) fn solve(nlp: &mut dyn Nlp, x0: &[f64], options: &OptimOptions) -> Sq
     let mu = options.penalty;
     let mut x: Vec<f64> = x0
         .iter()
-        .zip(nlp.lower().iter().zip(nlp.upper()))
+        .zip(nlp.objective().lower.iter().zip(&nlp.objective().upper))
         .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
         .collect();
     let mut rows = Rows::default();
     nlp.constraints(&x, &mut rows);
-    let mut merit = nlp.cost().eval(&x) + mu * rows.violation();
+    let mut merit = nlp.objective().cost.eval(&x) + mu * rows.violation();
     let mut radius = options.trust_radius;
     let mut trial_rows = Rows::default();
     let mut grad = vec![0.0; n];
@@ -202,8 +210,8 @@ pub(crate) fn solve(nlp: &mut dyn Nlp, x0: &[f64], options: &OptimOptions) -> Sq
             break;
         }
         iterations += 1;
-        nlp.cost().hess_times(&x, &mut grad);
-        for (g, c) in grad.iter_mut().zip(&nlp.cost().c) {
+        nlp.objective().cost.hess_times(&x, &mut grad);
+        for (g, c) in grad.iter_mut().zip(&nlp.objective().cost.c) {
             *g += c;
         }
         let Some((d, slack_sum)) = solve_qp(nlp, &x, &grad, &rows, radius, mu) else {
@@ -218,21 +226,21 @@ pub(crate) fn solve(nlp: &mut dyn Nlp, x0: &[f64], options: &OptimOptions) -> Sq
         for ((xn, xi), di) in x_new.iter_mut().zip(&x).zip(&d) {
             *xn = xi + di;
         }
-        clamp(&mut x_new, nlp.lower(), nlp.upper());
-        let f_model = nlp.cost().eval(&x_new);
+        clamp(&mut x_new, &nlp.objective().lower, &nlp.objective().upper);
+        let f_model = nlp.objective().cost.eval(&x_new);
         nlp.correct(&mut x_new);
-        clamp(&mut x_new, nlp.lower(), nlp.upper());
+        clamp(&mut x_new, &nlp.objective().lower, &nlp.objective().upper);
         let predicted = merit - (f_model + mu * slack_sum);
         let step = d
             .iter()
-            .zip(nlp.trust_scale())
+            .zip(&nlp.objective().trust_scale)
             .map(|(d, w)| (d / w).abs())
             .fold(0.0, f64::max);
         if predicted <= 1e-12 * (1.0 + merit.abs()) || step < 1e-12 {
             break;
         }
         nlp.constraints(&x_new, &mut trial_rows);
-        let merit_new = nlp.cost().eval(&x_new) + mu * trial_rows.violation();
+        let merit_new = nlp.objective().cost.eval(&x_new) + mu * trial_rows.violation();
         let ratio = (merit - merit_new) / predicted;
         tracing::trace!(
             iterations,
@@ -282,7 +290,12 @@ fn solve_qp(
     mu: f64,
 ) -> Option<(Vec<f64>, f64)> {
     let n = x.len();
-    let (lower, upper, scale) = (nlp.lower(), nlp.upper(), nlp.trust_scale());
+    let Objective {
+        cost,
+        lower,
+        upper,
+        trust_scale: scale,
+    } = nlp.objective();
     let half: Vec<f64> = (0..n).map(|j| radius * scale[j]).collect();
     // A row that no step inside the trust box can violate (sum |a_j| r w_j <= rhs) is
     // redundant: it is left out, which does not change the QP's solution.
@@ -300,7 +313,6 @@ fn solve_qp(
     let ms = soft.len();
     let nv = n + ms;
     // Objective.
-    let cost = nlp.cost();
     let p = CscMatrix::new_from_triplets(nv, nv, cost.rows.clone(), cost.cols.clone(), {
         cost.vals.clone()
     });
@@ -388,24 +400,12 @@ mod tests {
 
     /// min (x0 - 2)^2 + (x1 - 1)^2  s.t.  x0 + x1 <= 1 (linear, so one SQP step suffices).
     struct Toy {
-        cost: QuadCost,
-        lower: Vec<f64>,
-        upper: Vec<f64>,
-        scale: Vec<f64>,
+        objective: Objective,
     }
 
     impl Nlp for Toy {
-        fn cost(&self) -> &QuadCost {
-            &self.cost
-        }
-        fn lower(&self) -> &[f64] {
-            &self.lower
-        }
-        fn upper(&self) -> &[f64] {
-            &self.upper
-        }
-        fn trust_scale(&self) -> &[f64] {
-            &self.scale
+        fn objective(&self) -> &Objective {
+            &self.objective
         }
         fn constraints(&mut self, x: &[f64], rows: &mut Rows) {
             rows.clear();
@@ -441,10 +441,12 @@ mod tests {
         cost.add_square(&[(0, 1.0)], -2.0, 1.0);
         cost.add_square(&[(1, 1.0)], -1.0, 1.0);
         let mut toy = Toy {
-            cost,
-            lower: vec![-10.0; 2],
-            upper: vec![10.0; 2],
-            scale: vec![1.0; 2],
+            objective: Objective {
+                cost,
+                lower: vec![-10.0; 2],
+                upper: vec![10.0; 2],
+                trust_scale: vec![1.0; 2],
+            },
         };
         let opts = OptimOptions {
             trust_radius: 5.0,
