@@ -484,42 +484,16 @@ impl Cursor<'_> {
         match self.peek() {
             Some('{') => Ok(Value::Block(self.block(depth + 1)?)),
             Some('[') => self.list().map(Value::List),
-            Some('<') => {
-                let open = self.line;
-                self.bump();
-                let mut text = String::new();
-                loop {
-                    match self.bump() {
-                        None => {
-                            return Err(self.syntax(
-                                open,
-                                format!("unclosed '<' in the value of '{key}': no '>'"),
-                            ));
-                        }
-                        Some('>') => break,
-                        Some(c) => text.push(c),
-                    }
-                }
-                Ok(Value::Transform(text))
-            }
-            Some(quote @ ('"' | '\'')) => {
-                let open = self.line;
-                self.bump();
-                let mut text = String::new();
-                loop {
-                    match self.bump() {
-                        None => {
-                            return Err(self.syntax(
-                                open,
-                                format!("unclosed {quote} in the value of '{key}'"),
-                            ));
-                        }
-                        Some(c) if c == quote => break,
-                        Some(c) => text.push(c),
-                    }
-                }
-                Ok(Value::Str(text))
-            }
+            Some('<') => self
+                .enclosed('>', || {
+                    format!("unclosed '<' in the value of '{key}': no '>'")
+                })
+                .map(Value::Transform),
+            Some(quote @ ('"' | '\'')) => self
+                .enclosed(quote, || {
+                    format!("unclosed {quote} in the value of '{key}'")
+                })
+                .map(Value::Str),
             Some(c) if !is_delimiter(c) => {
                 let word = self.word();
                 match word.parse::<f64>() {
@@ -534,6 +508,25 @@ impl Cursor<'_> {
                 line,
                 format!("expected a value after '{key}=', found {}", found(other)),
             )),
+        }
+    }
+
+    /// The text between the opening character under the cursor and the next `close`, taken as
+    /// it stands; `unclosed` gives the error (on the opening line) when the file ends first.
+    fn enclosed(
+        &mut self,
+        close: char,
+        unclosed: impl FnOnce() -> String,
+    ) -> Result<String, RaiError> {
+        let open = self.line;
+        self.bump();
+        let mut text = String::new();
+        loop {
+            match self.bump() {
+                None => return Err(self.syntax(open, unclosed())),
+                Some(c) if c == close => return Ok(text),
+                Some(c) => text.push(c),
+            }
         }
     }
 
@@ -2895,7 +2888,7 @@ mod tests {
 
     #[test]
     fn unsupported_constructs_name_their_line() {
-        let cases: [(&str, usize, &str); 12] = [
+        let cases: [(&str, usize, &str); 18] = [
             (
                 "a { shape:ssBox, size=[1 1 1 0] }\nb {\n shape:mesh, size=[1] }\n",
                 3,
@@ -2925,6 +2918,16 @@ mod tests {
                 1,
                 "unclosed '<'",
             ),
+            (
+                "a { shape:ssBox, size=[1 1 1 0], mesh='x.stl }",
+                1,
+                "unclosed '",
+            ),
+            ("\na { shape:ssBox, size=[1 1 1 0\n", 2, "unclosed '['"),
+            ("a (w b\n", 1, "unclosed '('"),
+            ("a (w; b) { }", 1, "expected a parent frame name"),
+            ("a { shape:ssBox, size=[1 1 1 0], } }", 1, "unmatched '}'"),
+            ("a { shape:ssBox, = }", 1, "expected an attribute name"),
             ("a (nowhere) { shape:ssBox, size=[1 1 1 0] }", 1, "nowhere"),
             ("a { type=1, size=[1 1 1] }", 1, "type"),
             ("QUIT\nWAIT\n", 1, "QUIT"),

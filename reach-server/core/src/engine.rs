@@ -329,20 +329,7 @@ impl Engine {
         stop.check().map_err(QueryError::from)?;
         let answer = g.query_anchored(start, goal, None, None, stop);
         self.refresh(&g);
-        let answer = match answer {
-            Ok(a) => a,
-            Err(QueryError::Stopped(why)) => {
-                // Not a failure of the question; the graph may have changed before the stop.
-                self.dirty.store(true, Ordering::Relaxed);
-                return Err(QueryError::Stopped(why).into());
-            }
-            Err(e) => {
-                self.failures.fetch_add(1, Ordering::Relaxed);
-                self.dirty.store(true, Ordering::Relaxed);
-                return Err(e.into());
-            }
-        };
-        self.dirty.store(true, Ordering::Relaxed);
+        let answer = self.settle(answer)?;
         stop.check().map_err(QueryError::from)?;
         let stored = StoredPath {
             path: answer.path.clone(),
@@ -387,14 +374,19 @@ impl Engine {
         let answer = g.query_anchored(start, goal, start_q, goal_q, stop);
         self.refresh(&g);
         drop(g);
-        self.dirty.store(true, Ordering::Relaxed);
-        let answer = answer.inspect_err(|e| {
-            if !matches!(e, QueryError::Stopped(_)) {
-                self.failures.fetch_add(1, Ordering::Relaxed);
-            }
-        })?;
+        let answer = self.settle(answer)?;
         self.record(t0, false);
         Ok(PathResult::from(answer))
+    }
+
+    /// The end of a graph query: the graph may have changed (a query adds its end nodes and
+    /// repairs even when it fails, or stops), and a failure that is not a stop is counted.
+    fn settle(&self, answer: Result<PathAnswer, QueryError>) -> Result<PathAnswer, QueryError> {
+        self.dirty.store(true, Ordering::Relaxed);
+        if matches!(&answer, Err(e) if !matches!(e, QueryError::Stopped(_))) {
+            self.failures.fetch_add(1, Ordering::Relaxed);
+        }
+        answer
     }
 
     /// The library's answer to `start -> goal`, if it holds one: validation and one store
