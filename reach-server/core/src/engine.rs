@@ -7,6 +7,11 @@
 //! serialised), looks in the library again (another caller may have just answered it), then asks
 //! the graph and stores the answer. The graph is saved to the store after a build and by
 //! [`Engine::flush`] when it has changed.
+//!
+//! Durability ([`Durability`]): with [`Durability::Acknowledged`] an answer is returned only
+//! once it is on disk, the answers written meanwhile sharing one flush ([`GroupCommit`]); with
+//! [`Durability::Periodic`] (the default of [`Engine::open`]) the caller's own flushes make
+//! them durable.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -15,6 +20,8 @@ use std::time::Instant;
 
 use nalgebra::Point3;
 
+pub use crate::commit::Durability;
+use crate::commit::{GroupCommit, Ticket};
 use crate::graph::{
     self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphSnapshot, PathAnswer,
     QueryError, ReachGraph, Repairs,
@@ -191,6 +198,8 @@ pub struct Engine {
     hits: AtomicU64,
     failures: AtomicU64,
     latencies: Mutex<Latencies>,
+    durability: Durability,
+    commit: GroupCommit,
 }
 
 impl Engine {
@@ -247,7 +256,42 @@ impl Engine {
             hits: AtomicU64::new(0),
             failures: AtomicU64::new(0),
             latencies: Mutex::new(Latencies::default()),
+            durability: Durability::default(),
+            commit: GroupCommit::new(),
         })
+    }
+
+    /// This engine with `durability`: whether an answer is returned only once it is on disk.
+    #[must_use]
+    pub fn with_durability(mut self, durability: Durability) -> Engine {
+        self.durability = durability;
+        self
+    }
+
+    /// When an answer counts as stored.
+    pub fn durability(&self) -> Durability {
+        self.durability
+    }
+
+    /// The write a library answer for `key` must wait for: the newest write of that record
+    /// not yet on disk, where answers are [`Durability::Acknowledged`].
+    fn pending(&self, key: &PathKey) -> Option<Ticket> {
+        match self.durability {
+            Durability::Acknowledged => self.commit.pending(&key.to_bytes()),
+            Durability::Periodic => None,
+        }
+    }
+
+    /// Returns once the write of `ticket` is on disk when answers are
+    /// [`Durability::Acknowledged`]; at once otherwise, or without a ticket.
+    fn acknowledge(&self, ticket: Option<Ticket>) -> Result<(), EngineError> {
+        match (self.durability, ticket) {
+            (Durability::Acknowledged, Some(t)) => {
+                self.commit.wait(t, || self.store.flush())?;
+                Ok(())
+            }
+            _ => Ok(()),
+        }
     }
 
     /// The workspace.
@@ -311,6 +355,19 @@ impl Engine {
         goal: &Point3<f64>,
         stop: &Stop,
     ) -> Result<PathResult, EngineError> {
+        let (answer, ticket) = self.query_path_unacknowledged(start, goal, stop)?;
+        self.acknowledge(ticket)?;
+        Ok(answer)
+    }
+
+    /// [`Engine::query_path_until`] without waiting for the answer to be durable: the answer
+    /// and the ticket of the record it wrote or read, for [`Engine::acknowledge`].
+    fn query_path_unacknowledged(
+        &self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        stop: &Stop,
+    ) -> Result<(PathResult, Option<Ticket>), EngineError> {
         let params = self.ws.params();
         graph::check_point(params, "start", start)?;
         graph::check_point(params, "goal", goal)?;
@@ -319,12 +376,14 @@ impl Engine {
         let (key, reversed) = PathKey::new(start, goal);
         let sig = self.ws.signature();
         if let Some(hit) = self.store.get_path(sig, &key)? {
-            return Ok(self.library_answer(hit, reversed, t0));
+            let pending = self.pending(&key);
+            return Ok((self.library_answer(hit, reversed, t0), pending));
         }
         let mut g = self.lock_graph();
         if let Some(hit) = self.store.get_path(sig, &key)? {
             drop(g);
-            return Ok(self.library_answer(hit, reversed, t0));
+            let pending = self.pending(&key);
+            return Ok((self.library_answer(hit, reversed, t0), pending));
         }
         stop.check().map_err(QueryError::from)?;
         let answer = g.query_anchored(start, goal, None, None, stop);
@@ -339,11 +398,19 @@ impl Engine {
         let canonical = if reversed { stored.reversed() } else { stored };
         // Store before releasing the graph: a caller waiting for the lock with the same question
         // must find the answer when it looks again, not compute it a second time.
-        let saved = self.store.put_path(sig, &key, &canonical);
+        let put = || self.store.put_path(sig, &key, &canonical);
+        // Only acknowledged answers are tracked (and waited for).
+        let (saved, ticket) = match self.durability {
+            Durability::Acknowledged => {
+                let (saved, ticket) = self.commit.write(key.to_bytes(), put);
+                (saved, Some(ticket))
+            }
+            Durability::Periodic => (put(), None),
+        };
         drop(g);
         saved?;
         self.record(t0, false);
-        Ok(PathResult::from(answer))
+        Ok((PathResult::from(answer), ticket))
     }
 
     /// A path between two given end configurations (a planner's keyframes) through the graph:
@@ -406,6 +473,8 @@ impl Engine {
         let t0 = Instant::now();
         let (key, reversed) = PathKey::new(start, goal);
         match self.store.get_path(self.ws.signature(), &key)? {
+            // Not yet on disk where answers are acknowledged: the blocking path waits for it.
+            Some(_) if self.pending(&key).is_some() => Ok(None),
             Some(hit) => {
                 self.queries.fetch_add(1, Ordering::Relaxed);
                 Ok(Some(self.library_answer(hit, reversed, t0)))
@@ -453,17 +522,22 @@ impl Engine {
             graph::check_point(params, &format!("pairs[{i}].goal"), g)?;
         }
         let mut out = Vec::with_capacity(pairs.len());
+        // The newest record answered from: one wait for all of them at the end.
+        let mut newest = None;
         for (i, (s, g)) in pairs.iter().enumerate() {
             if let Err(why) = stop.check() {
                 return Err(EngineError::stopped(why, i, pairs.len()));
             }
-            match self.query_path_until(s, g, stop) {
-                Ok(r) => out.push(HeuristicAnswer {
-                    cost: r.cost,
-                    reason: String::new(),
-                    from_library: r.from_library,
-                    reachable: true,
-                }),
+            match self.query_path_unacknowledged(s, g, stop) {
+                Ok((r, ticket)) => {
+                    newest = newest.max(ticket);
+                    out.push(HeuristicAnswer {
+                        cost: r.cost,
+                        reason: String::new(),
+                        from_library: r.from_library,
+                        reachable: true,
+                    });
+                }
                 Err(EngineError::Query(QueryError::Stopped(why))) => {
                     return Err(EngineError::stopped(why, i, pairs.len()));
                 }
@@ -476,6 +550,7 @@ impl Engine {
                 Err(e) => return Err(e),
             }
         }
+        self.acknowledge(newest)?;
         Ok(out)
     }
 

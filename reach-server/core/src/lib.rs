@@ -11,6 +11,7 @@
 //! - [`engine`]: graph + library + statistics, shared by many callers; used in-process by the
 //!   planner and behind the gRPC service (the `reach-server` crate).
 
+pub mod commit;
 pub mod engine;
 pub mod graph;
 pub mod params;

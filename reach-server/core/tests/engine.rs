@@ -11,7 +11,10 @@
 //! - queries that need it enhance (detours off, so every enhanced node comes from Gaussian
 //!   enhancement): `GraphCounters::nodes_enhanced` moves, the graph holds valid nodes of origin
 //!   `Enhanced`, and on a sparser graph a node is replaced (`nodes_replaced`); with
-//!   `enhance_rounds = 0` (the only change) the same queries enhance and replace nothing.
+//!   `enhance_rounds = 0` (the only change) the same queries enhance and replace nothing;
+//! - with `Durability::Acknowledged` a path and a heuristic request return only once their
+//!   answers are on a store that tells written from flushed records (one flush for many pairs);
+//!   with `Durability::Periodic` they return before, and the engine flushes nothing itself.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
@@ -20,10 +23,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::Point3;
-use reach_core::engine::{EngineError, HeuristicAnswer};
+use reach_core::engine::{Durability, EngineError, HeuristicAnswer};
 use reach_core::graph::{GraphCounters, NodeOrigin};
 use reach_core::stop::Stop;
-use reach_core::store::MemoryStore;
+use reach_core::store::{MemoryStore, PathKey, Store, StoreError, StoredPath};
 use reach_core::{Engine, Workspace};
 use robots::FkState;
 use robots::collision::in_collision;
@@ -326,5 +329,102 @@ fn queries_enhance_and_replace_unless_enhancement_is_off() {
         assert_eq!(off.nodes_replaced, 0, "{graph:?}: {off:?}");
         assert_eq!(enhanced(&nodes), 0, "{graph:?}");
         assert_eq!(off.queries, on.queries);
+    }
+}
+
+/// A store that tells written records from durable ones, as a disk would: `flush` makes
+/// everything written so far durable, and counts.
+#[derive(Debug, Default)]
+struct Disk {
+    memory: MemoryStore,
+    written: std::sync::Mutex<Vec<[u8; 48]>>,
+    durable: std::sync::Mutex<std::collections::HashSet<[u8; 48]>>,
+    flushes: std::sync::atomic::AtomicUsize,
+}
+
+impl Disk {
+    fn is_durable(&self, a: &Point3<f64>, b: &Point3<f64>) -> bool {
+        let (key, _) = PathKey::new(a, b);
+        self.durable.lock().unwrap().contains(&key.to_bytes())
+    }
+}
+
+impl Store for Disk {
+    fn get_path(&self, sig: &str, key: &PathKey) -> Result<Option<StoredPath>, StoreError> {
+        self.memory.get_path(sig, key)
+    }
+    fn put_path(&self, sig: &str, key: &PathKey, path: &StoredPath) -> Result<(), StoreError> {
+        self.memory.put_path(sig, key, path)?;
+        self.written.lock().unwrap().push(key.to_bytes());
+        Ok(())
+    }
+    fn path_count(&self, sig: &str) -> Result<usize, StoreError> {
+        self.memory.path_count(sig)
+    }
+    fn paths(&self, sig: &str) -> Result<Vec<(PathKey, StoredPath)>, StoreError> {
+        self.memory.paths(sig)
+    }
+    fn save_graph(&self, sig: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        self.memory.save_graph(sig, bytes)
+    }
+    fn load_graph(&self, sig: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        self.memory.load_graph(sig)
+    }
+    fn stored_graph_signatures(&self) -> Result<Vec<String>, StoreError> {
+        self.memory.stored_graph_signatures()
+    }
+    fn flush(&self) -> Result<(), StoreError> {
+        let written = std::mem::take(&mut *self.written.lock().unwrap());
+        self.durable.lock().unwrap().extend(written);
+        self.flushes
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Ok(())
+    }
+}
+
+#[test]
+fn acknowledged_answers_are_durable_when_returned_and_periodic_ones_are_not() {
+    let ws = workspace("");
+    for durability in [Durability::Acknowledged, Durability::Periodic] {
+        let disk = Arc::new(Disk::default());
+        let engine = Engine::open(Arc::clone(&ws), Arc::clone(&disk) as Arc<dyn Store>)
+            .unwrap()
+            .with_durability(durability);
+        engine.build(&mut |_| {}).unwrap();
+        let flushes = || disk.flushes.load(std::sync::atomic::Ordering::SeqCst);
+        let before = flushes();
+        let p = points();
+        let answered = engine.query_path(&p[0], &p[1]).is_ok();
+        assert!(answered, "{durability:?}: a path across one table");
+        let durable = disk.is_durable(&p[0], &p[1]);
+        // Asked again: a library answer, durable already, so no further flush.
+        let again = engine.query_path(&p[0], &p[1]).unwrap();
+        assert!(again.from_library);
+        // Many pairs: one flush when they are answered, not one a pair.
+        let heuristic = engine.heuristic(&pairs(), None).unwrap();
+        let solved: Vec<_> = pairs()
+            .into_iter()
+            .zip(&heuristic)
+            .filter(|(_, h)| h.cost.is_finite())
+            .map(|(pair, _)| pair)
+            .collect();
+        assert!(solved.len() > 3, "{durability:?}: {heuristic:?}");
+        let all_durable = solved.iter().all(|(a, b)| disk.is_durable(a, b));
+        match durability {
+            Durability::Acknowledged => {
+                assert!(durable, "a path was returned before it was on disk");
+                assert!(
+                    all_durable,
+                    "heuristic answers returned before they were on disk"
+                );
+                // One for the path, at most one more for the heuristic's new answers.
+                assert!(flushes() - before <= 2, "{} flushes", flushes() - before);
+            }
+            Durability::Periodic => {
+                // The caller flushes: nothing is durable yet, and nothing flushed.
+                assert!(!durable && !all_durable);
+                assert_eq!(flushes(), before);
+            }
+        }
     }
 }

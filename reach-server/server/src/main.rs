@@ -22,7 +22,7 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use clap::Parser;
-use reach_core::engine::Engine;
+use reach_core::engine::{Durability, Engine};
 use reach_core::store::Store;
 use reach_core::workspace::Workspace;
 use reach_server::service::{self, ReachService, ServeOptions};
@@ -55,6 +55,12 @@ struct Cli {
     /// refused (exit 1).
     #[arg(long)]
     recover: bool,
+    /// When an answer counts as stored. `acknowledged`: a call returns only once its answer is
+    /// on disk (answers written meanwhile share one flush), so a crash loses no answer a client
+    /// has heard. `periodic`: answers are flushed every second in the background; a crash may
+    /// lose those of the last second, already returned.
+    #[arg(long, value_enum, value_name = "MODE", default_value_t = DurabilityArg::Acknowledged)]
+    durability: DurabilityArg,
     /// Do not build the graph at start (clients call BuildGraph).
     #[arg(long)]
     no_build: bool,
@@ -82,6 +88,24 @@ struct Cli {
     #[arg(long, value_name = "SECS", default_value_t = 60,
           value_parser = clap::value_parser!(u64).range(0..=86_400))]
     tcp_keepalive: u64,
+}
+
+/// `--durability`: [`Durability`] as a flag value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum DurabilityArg {
+    /// OK means on disk.
+    Acknowledged,
+    /// Flushed every second; a crash may lose the last second's answers.
+    Periodic,
+}
+
+impl From<DurabilityArg> for Durability {
+    fn from(d: DurabilityArg) -> Durability {
+        match d {
+            DurabilityArg::Acknowledged => Durability::Acknowledged,
+            DurabilityArg::Periodic => Durability::Periodic,
+        }
+    }
 }
 
 impl Cli {
@@ -167,6 +191,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         max_connections = options.max_connections,
         max_concurrent_streams = cli.max_concurrent_streams,
         reflection = cli.reflection,
+        durability = ?engine.durability(),
         "serving"
     );
 
@@ -209,6 +234,7 @@ async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
     let scenario = cli.scenario.clone();
     let db = cli.db.clone();
     let recover = cli.recover;
+    let durability = Durability::from(cli.durability);
     tokio::task::spawn_blocking(move || -> anyhow::Result<Engine> {
         let ws = Workspace::load(&scenario)?;
         tracing::info!(
@@ -227,7 +253,7 @@ async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
             SledStore::open(&db)?
         };
         let store: Arc<dyn Store> = Arc::new(store);
-        Ok(Engine::open(Arc::new(ws), store)?)
+        Ok(Engine::open(Arc::new(ws), store)?.with_durability(durability))
     })
     .await
     .map_err(|e| anyhow!("startup task failed: {e}"))?

@@ -23,7 +23,7 @@ use reach_api::proto::{
     QueryPathResponse,
 };
 use reach_core::Workspace;
-use reach_core::store::Store as _;
+use reach_core::store::{PathKey, Store as _};
 use reach_server::service::{MAX_HEURISTIC_PAIRS, SERVICE_NAME};
 use reach_store::SledStore;
 use robots::{CollisionWorld, FkState, LoadOptions, RobotModel};
@@ -405,8 +405,8 @@ async fn changed_world_gets_no_stale_hit() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn kill_9_during_queries_leaves_only_whole_entries() {
-    bounded("kill_9_during_queries_leaves_only_whole_entries", async {
+async fn kill_9_during_queries_leaves_only_whole_entries_and_every_acknowledged_answer() {
+    bounded("kill_9_during_queries_leaves_whole_entries", async {
         let dir = tempfile::tempdir().expect("a temp dir");
         let scenario = table_scenario(dir.path());
         let db = dir.path().join("db");
@@ -430,7 +430,12 @@ async fn kill_9_during_queries_leaves_only_whole_entries() {
         // or until the server is gone.
         let stop = Arc::new(AtomicBool::new(false));
         let answered = Arc::new(AtomicUsize::new(0));
+        // Every pair the server answered with a path (the default durability: OK means on disk).
+        let acknowledged = Arc::new(std::sync::Mutex::new(
+            Vec::<([f64; 3], [f64; 3], f64)>::new(),
+        ));
         let task = {
+            let acknowledged = Arc::clone(&acknowledged);
             let (stop, answered) = (Arc::clone(&stop), Arc::clone(&answered));
             let mut client = client.clone();
             tokio::spawn(async move {
@@ -451,15 +456,24 @@ async fn kill_9_during_queries_leaves_only_whole_entries() {
                     let result = if i.is_multiple_of(2) {
                         let (a, b) = (point(&mut rng), point(&mut rng));
                         match client.query_path(ask(p3(a), p3(b))).await {
-                            Ok(_) => Ok(1),
+                            Ok(r) => {
+                                acknowledged
+                                    .lock()
+                                    .unwrap()
+                                    .push((a, b, r.into_inner().cost));
+                                Ok(1)
+                            }
                             Err(e) if e.code() == Code::NotFound => Ok(0),
                             Err(e) => Err(e),
                         }
                     } else {
-                        let pairs = (0..3)
-                            .map(|_| PointPair {
-                                start: p3(point(&mut rng)),
-                                goal: p3(point(&mut rng)),
+                        let asked: Vec<([f64; 3], [f64; 3])> =
+                            (0..3).map(|_| (point(&mut rng), point(&mut rng))).collect();
+                        let pairs = asked
+                            .iter()
+                            .map(|&(a, b)| PointPair {
+                                start: p3(a),
+                                goal: p3(b),
                             })
                             .collect();
                         client
@@ -469,11 +483,12 @@ async fn kill_9_during_queries_leaves_only_whole_entries() {
                             })
                             .await
                             .map(|r| {
-                                r.into_inner()
-                                    .costs
-                                    .iter()
-                                    .filter(|c| c.is_finite())
-                                    .count()
+                                let costs = r.into_inner().costs;
+                                let mut heard = acknowledged.lock().unwrap();
+                                let solved =
+                                    asked.iter().zip(&costs).filter(|(_, c)| c.is_finite());
+                                heard.extend(solved.clone().map(|(&(a, b), &c)| (a, b, c)));
+                                solved.count()
                             })
                     };
                     match result {
@@ -521,6 +536,41 @@ async fn kill_9_during_queries_leaves_only_whole_entries() {
         eprintln!(
             "{} whole entries in the killed server's library",
             entries.len()
+        );
+        // Durable acknowledgements: every answer a client heard is in the library.
+        let acknowledged = acknowledged.lock().unwrap().clone();
+        // And unchanged: the stored path costs what the client was told.
+        let stored: BTreeMap<[u8; 48], f64> = entries
+            .iter()
+            .map(|(k, p)| (k.to_bytes(), p.cost))
+            .collect();
+        let (mut lost, mut changed) = (Vec::new(), Vec::new());
+        for (a, b, cost) in &acknowledged {
+            let (key, _) = PathKey::new(&nalgebra::Point3::from(*a), &nalgebra::Point3::from(*b));
+            match stored.get(&key.to_bytes()) {
+                None => lost.push((a, b)),
+                Some(c) if (c - cost).abs() > 1e-9 * cost.abs().max(1.0) => {
+                    changed.push((a, b, *cost, *c));
+                }
+                Some(_) => {}
+            }
+        }
+        eprintln!(
+            "{} acknowledged answers, {} of them lost, {} changed",
+            acknowledged.len(),
+            lost.len(),
+            changed.len()
+        );
+        assert!(
+            changed.is_empty(),
+            "stored costs differ from the answers: {changed:?}"
+        );
+        assert!(
+            lost.is_empty(),
+            "{} of {} acknowledged answers are not in the library after kill -9, e.g. {:?}",
+            lost.len(),
+            acknowledged.len(),
+            lost.first()
         );
         assert!(
             !entries.is_empty(),
