@@ -49,6 +49,9 @@ struct State {
     flushing: bool,
     /// Flushes run (for tests and stats).
     flushes: u64,
+    /// Tickets up to this one that were not durable when the store was replaced
+    /// ([`GroupCommit::lose_pending`]): their writes went to a store that is gone.
+    lost: u64,
 }
 
 /// Shared flushes for acknowledged writes; see the module documentation.
@@ -92,6 +95,16 @@ impl GroupCommit {
         self.lock().pending.get(key).map(|&t| Ticket(t))
     }
 
+    /// The store is being replaced: every write issued so far and not yet durable is lost with
+    /// the old store, and its waiters get an error instead of a flush of the new one. Call it
+    /// with no write running (the old store released).
+    pub fn lose_pending(&self) {
+        let mut s = self.lock();
+        s.lost = s.issued;
+        s.pending.clear();
+        self.done.notify_all();
+    }
+
     /// Whether the write of `ticket` is durable already (never waits for a flush).
     pub fn is_durable(&self, ticket: Ticket) -> bool {
         self.lock().flushed >= ticket.0
@@ -116,6 +129,14 @@ impl GroupCommit {
         loop {
             if s.flushed >= ticket.0 {
                 return Ok(());
+            }
+            if ticket.0 <= s.lost {
+                return Err(StoreError::Backend {
+                    path: "(reopened)".to_owned(),
+                    message: "the solution library was reopened after a write failure before \
+                              this answer reached the disk; ask again"
+                        .to_owned(),
+                });
             }
             // Only finished writes go to disk with a flush: one that would not cover this
             // ticket is not led (it waits for a flush running, or a write at or before it).
@@ -220,6 +241,24 @@ mod tests {
         assert!(commit.is_durable(ticket));
         assert_eq!(commit.pending(&[1; 48]), None);
         commit.wait(ticket, || panic!("flushed twice")).unwrap();
+    }
+
+    #[test]
+    fn writes_not_on_disk_when_the_store_is_replaced_are_errors_not_acknowledgements() {
+        let commit = GroupCommit::new();
+        let ((), durable) = commit.write([1; 48], || ());
+        commit.wait(durable, || Ok(())).unwrap();
+        let ((), lost) = commit.write([2; 48], || ());
+        commit.lose_pending();
+        assert_eq!(commit.pending(&[2; 48]), None);
+        // A flush of the new store would succeed, but it does not hold this write.
+        let err = commit.wait(lost, || Ok(())).unwrap_err();
+        assert!(err.to_string().contains("reopened"), "{err}");
+        assert!(commit.wait(durable, || panic!("durable already")).is_ok());
+        // Writes to the new store are acknowledged as before.
+        let ((), next) = commit.write([3; 48], || ());
+        commit.wait(next, || Ok(())).unwrap();
+        assert!(commit.is_durable(next));
     }
 
     #[test]

@@ -15,7 +15,7 @@
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, MutexGuard};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError, RwLock};
 use std::time::Instant;
 
 use nalgebra::Point3;
@@ -29,6 +29,47 @@ use crate::graph::{
 use crate::stop::{Stop, Stopped};
 use crate::store::{PathKey, Store, StoreError, StoredPath};
 use crate::workspace::Workspace;
+
+/// The store while [`Engine::reopen_store`] replaces it: every call fails, saying so.
+#[derive(Debug)]
+struct Reopening;
+
+impl Reopening {
+    fn error() -> StoreError {
+        StoreError::Backend {
+            path: "(being reopened)".to_owned(),
+            message: "the solution library failed a write and is being reopened; retry shortly"
+                .to_owned(),
+        }
+    }
+}
+
+impl Store for Reopening {
+    fn get_path(&self, _: &str, _: &PathKey) -> Result<Option<StoredPath>, StoreError> {
+        Err(Reopening::error())
+    }
+    fn put_path(&self, _: &str, _: &PathKey, _: &StoredPath) -> Result<(), StoreError> {
+        Err(Reopening::error())
+    }
+    fn path_count(&self, _: &str) -> Result<usize, StoreError> {
+        Err(Reopening::error())
+    }
+    fn paths(&self, _: &str) -> Result<Vec<(PathKey, StoredPath)>, StoreError> {
+        Err(Reopening::error())
+    }
+    fn save_graph(&self, _: &str, _: &[u8]) -> Result<(), StoreError> {
+        Err(Reopening::error())
+    }
+    fn load_graph(&self, _: &str) -> Result<Option<Vec<u8>>, StoreError> {
+        Err(Reopening::error())
+    }
+    fn stored_graph_signatures(&self) -> Result<Vec<String>, StoreError> {
+        Err(Reopening::error())
+    }
+    fn flush(&self) -> Result<(), StoreError> {
+        Err(Reopening::error())
+    }
+}
 
 /// Latencies kept for the summaries (the most recent ones).
 const LATENCY_WINDOW: usize = 4096;
@@ -192,7 +233,8 @@ pub struct Engine {
     ws: Arc<Workspace>,
     graph: Mutex<ReachGraph>,
     summary: Mutex<GraphSummary>,
-    store: Arc<dyn Store>,
+    /// Replaced whole by [`Engine::reopen_store`]; every use takes a clone.
+    store: RwLock<Arc<dyn Store>>,
     dirty: AtomicBool,
     queries: AtomicU64,
     hits: AtomicU64,
@@ -250,7 +292,7 @@ impl Engine {
             ws,
             summary: Mutex::new(GraphSummary::of(&graph)),
             graph: Mutex::new(graph),
-            store,
+            store: RwLock::new(store),
             dirty: AtomicBool::new(false),
             queries: AtomicU64::new(0),
             hits: AtomicU64::new(0),
@@ -287,7 +329,7 @@ impl Engine {
     fn acknowledge(&self, ticket: Option<Ticket>) -> Result<(), EngineError> {
         match (self.durability, ticket) {
             (Durability::Acknowledged, Some(t)) => {
-                self.commit.wait(t, || self.store.flush())?;
+                self.commit.wait(t, || self.store().flush())?;
                 Ok(())
             }
             _ => Ok(()),
@@ -299,9 +341,36 @@ impl Engine {
         &self.ws
     }
 
-    /// The store.
-    pub fn store(&self) -> &Arc<dyn Store> {
-        &self.store
+    /// The store (as it is now: [`Engine::reopen_store`] may replace it).
+    pub fn store(&self) -> Arc<dyn Store> {
+        Arc::clone(&self.store.read().unwrap_or_else(PoisonError::into_inner))
+    }
+
+    /// Replaces the store by the one `reopen` opens, after a write failure left it unusable
+    /// (sled fails every later write once one failed, e.g. for lack of space). The old store is
+    /// released first (a store's directory lock goes with it; `reopen` should wait briefly for
+    /// the last in-flight call to let go of it); meanwhile, and if `reopen` fails, calls get
+    /// an error saying the library is being reopened. The graph is marked changed, so the next
+    /// [`Engine::flush`] saves it to the new store. Answers that were written but never flushed
+    /// may be gone; none was acknowledged where answers are [`Durability::Acknowledged`].
+    ///
+    /// # Errors
+    /// What `reopen` returned.
+    pub fn reopen_store(
+        &self,
+        reopen: impl FnOnce() -> Result<Arc<dyn Store>, StoreError>,
+    ) -> Result<(), EngineError> {
+        let old = std::mem::replace(
+            &mut *self.store.write().unwrap_or_else(PoisonError::into_inner),
+            Arc::new(Reopening),
+        );
+        drop(old);
+        // What was written to the old store and not yet flushed went with it.
+        self.commit.lose_pending();
+        let new = reopen()?;
+        *self.store.write().unwrap_or_else(PoisonError::into_inner) = new;
+        self.dirty.store(true, Ordering::Relaxed);
+        Ok(())
     }
 
     /// Whether the graph is built (does not wait for a build or query in progress).
@@ -375,12 +444,13 @@ impl Engine {
         self.queries.fetch_add(1, Ordering::Relaxed);
         let (key, reversed) = PathKey::new(start, goal);
         let sig = self.ws.signature();
-        if let Some(hit) = self.store.get_path(sig, &key)? {
+        let store = self.store();
+        if let Some(hit) = store.get_path(sig, &key)? {
             let pending = self.pending(&key);
             return Ok((self.library_answer(hit, reversed, t0), pending));
         }
         let mut g = self.lock_graph();
-        if let Some(hit) = self.store.get_path(sig, &key)? {
+        if let Some(hit) = store.get_path(sig, &key)? {
             drop(g);
             let pending = self.pending(&key);
             return Ok((self.library_answer(hit, reversed, t0), pending));
@@ -398,7 +468,9 @@ impl Engine {
         let canonical = if reversed { stored.reversed() } else { stored };
         // Store before releasing the graph: a caller waiting for the lock with the same question
         // must find the answer when it looks again, not compute it a second time.
-        let put = || self.store.put_path(sig, &key, &canonical);
+        // The store as it is when the write starts (its ticket issued): a write to a store that
+        // is then replaced is lost, and its ticket with it (`GroupCommit::lose_pending`).
+        let put = || self.store().put_path(sig, &key, &canonical);
         // Only acknowledged answers are tracked (and waited for).
         let (saved, ticket) = match self.durability {
             Durability::Acknowledged => {
@@ -472,7 +544,7 @@ impl Engine {
         graph::check_point(params, "goal", goal)?;
         let t0 = Instant::now();
         let (key, reversed) = PathKey::new(start, goal);
-        match self.store.get_path(self.ws.signature(), &key)? {
+        match self.store().get_path(self.ws.signature(), &key)? {
             // Not yet on disk where answers are acknowledged: the blocking path waits for it.
             Some(_) if self.pending(&key).is_some() => Ok(None),
             Some(hit) => {
@@ -606,7 +678,7 @@ impl Engine {
                 return Err(e);
             }
         }
-        self.store.flush()?;
+        self.store().flush()?;
         Ok(())
     }
 
@@ -615,7 +687,7 @@ impl Engine {
             what: "graph snapshot".to_string(),
             message: format!("cannot encode: {e}"),
         })?;
-        self.store.save_graph(self.ws.signature(), &bytes)?;
+        self.store().save_graph(self.ws.signature(), &bytes)?;
         Ok(())
     }
 

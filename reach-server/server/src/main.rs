@@ -138,7 +138,11 @@ fn main() -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("error: cannot start the async runtime: {e}");
+            // Not eprintln!: it panics when stderr cannot be written (a full disk).
+            let _ = writeln!(
+                std::io::stderr(),
+                "error: cannot start the async runtime: {e}"
+            );
             return ExitCode::FAILURE;
         }
     };
@@ -148,7 +152,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", one_line(&e));
+            let _ = writeln!(std::io::stderr(), "error: {}", one_line(&e));
             ExitCode::FAILURE
         }
     }
@@ -160,6 +164,11 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         signal(SignalKind::terminate()).map_err(|e| anyhow!("cannot watch SIGTERM: {e}"))?;
     let mut sigint =
         signal(SignalKind::interrupt()).map_err(|e| anyhow!("cannot watch SIGINT: {e}"))?;
+    // A file-size limit (`ulimit -f`) reached would kill the process with SIGXFSZ; with the
+    // signal caught the write fails with EFBIG instead, which the store reports like a full
+    // disk (health NOT_SERVING, then reopened and back once writes succeed).
+    let _file_size_limit = signal(SignalKind::from_raw(rustix::process::Signal::XFSZ.as_raw()))
+        .map_err(|e| anyhow!("cannot watch SIGXFSZ: {e}"))?;
 
     let engine = open_engine(&cli).await?;
     let engine = Arc::new(engine);
@@ -208,7 +217,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         service::serve_with(svc_for_server, listener, &options, shutdown).await
     });
 
-    let flusher = spawn_flusher(Arc::clone(&engine));
+    let flusher = spawn_flusher(Arc::clone(&engine), svc.clone(), cli.db.clone());
 
     start_graph(&svc, &engine, cli.no_build).await?;
 
@@ -260,17 +269,48 @@ async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
 }
 
 /// Flushes the solution library every [`FLUSH_EVERY`] until aborted.
-fn spawn_flusher(engine: Arc<Engine>) -> tokio::task::JoinHandle<()> {
+fn spawn_flusher(
+    engine: Arc<Engine>,
+    svc: ReachService,
+    db: PathBuf,
+) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(FLUSH_EVERY);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         tick.tick().await;
+        // After a failed flush the store is reopened before each try: sled fails every write
+        // once one failed (a full disk, a file-size limit), until it is opened again.
+        let mut failing = false;
         loop {
             tick.tick().await;
-            let engine = Arc::clone(&engine);
-            match tokio::task::spawn_blocking(move || engine.flush()).await {
+            let (engine, db) = (Arc::clone(&engine), db.clone());
+            let reopen = failing;
+            let flushed = tokio::task::spawn_blocking(move || {
+                if reopen {
+                    engine.reopen_store(|| {
+                        SledStore::open(&db).map(|s| Arc::new(s) as Arc<dyn Store>)
+                    })?;
+                }
+                engine.flush()
+            })
+            .await;
+            match flushed {
+                Ok(Ok(())) if failing => {
+                    failing = false;
+                    svc.set_storage_ok(true).await;
+                    tracing::info!("the solution library takes writes again: health SERVING");
+                }
                 Ok(Ok(())) => {}
-                Ok(Err(e)) => tracing::warn!("flush failed: {e}"),
+                Ok(Err(e)) if failing => tracing::debug!("the store still fails: {e}"),
+                Ok(Err(e)) => {
+                    failing = true;
+                    svc.set_storage_ok(false).await;
+                    tracing::error!(
+                        "{e}; health NOT_SERVING until a flush succeeds (library answers are \
+                         still given; tried again every {} s)",
+                        FLUSH_EVERY.as_secs()
+                    );
+                }
                 Err(e) => tracing::error!("flush task failed: {e}"),
             }
         }

@@ -67,6 +67,8 @@ pub struct ReachService {
     ready: Arc<AtomicBool>,
     /// Serialises health transitions; true once shutdown started (then nothing sets SERVING).
     shutting_down: Arc<tokio::sync::Mutex<bool>>,
+    /// False while the store fails its writes (health NOT_SERVING until it is back).
+    storage_ok: Arc<AtomicBool>,
 }
 
 /// Why [`serve`] stopped with an error.
@@ -90,6 +92,7 @@ impl ReachService {
             health: HealthReporter::new(),
             ready: Arc::new(AtomicBool::new(false)),
             shutting_down: Arc::new(tokio::sync::Mutex::new(false)),
+            storage_ok: Arc::new(AtomicBool::new(true)),
         };
         service.set_status(ServingStatus::NotServing).await;
         let built = blocking("startup", move || engine.is_built())
@@ -156,9 +159,24 @@ impl ReachService {
     async fn mark_ready(&self) {
         let down = self.shutting_down.lock().await;
         self.ready.store(true, Ordering::Release);
-        if !*down {
+        if !*down && self.storage_ok.load(Ordering::Acquire) {
             self.set_status(ServingStatus::Serving).await;
         }
+    }
+
+    /// Whether the store takes writes: health is NOT_SERVING while it does not (library answers
+    /// are still given; new ones fail), SERVING again once it does (when built and not
+    /// shutting down).
+    pub async fn set_storage_ok(&self, ok: bool) {
+        let down = self.shutting_down.lock().await;
+        self.storage_ok.store(ok, Ordering::Release);
+        let serving = ok && !*down && self.is_ready();
+        self.set_status(if serving {
+            ServingStatus::Serving
+        } else {
+            ServingStatus::NotServing
+        })
+        .await;
     }
 
     async fn set_status(&self, status: ServingStatus) {

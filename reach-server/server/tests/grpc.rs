@@ -200,6 +200,40 @@ impl SplitMix {
     }
 }
 
+/// Distinct points a few centimetres from graph nodes (new questions the graph can answer),
+/// inside the workspace box, never the same millimetre point twice.
+struct NearNodes {
+    nodes: Vec<[f64; 3]>,
+    bounds: ([f64; 3], [f64; 3]),
+    rng: SplitMix,
+    seen: HashSet<[i64; 3]>,
+}
+
+impl NearNodes {
+    fn new(nodes: Vec<[f64; 3]>, bounds: ([f64; 3], [f64; 3]), seed: u64) -> NearNodes {
+        assert!(!nodes.is_empty(), "a graph with nodes");
+        NearNodes {
+            nodes,
+            bounds,
+            rng: SplitMix(seed),
+            seen: HashSet::new(),
+        }
+    }
+
+    fn next(&mut self) -> [f64; 3] {
+        let (lo, hi) = self.bounds;
+        loop {
+            let n = self.nodes[(self.rng.next_u64() % self.nodes.len() as u64) as usize];
+            let p: [f64; 3] = std::array::from_fn(|k| {
+                (n[k] + self.rng.uniform(-0.03, 0.03)).clamp(lo[k] + 0.002, hi[k] - 0.002)
+            });
+            if self.seen.insert(p.map(|v| (v * 1000.0).round() as i64)) {
+                return p;
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -439,22 +473,12 @@ async fn kill_9_during_queries_leaves_only_whole_entries_and_every_acknowledged_
             let (stop, answered) = (Arc::clone(&stop), Arc::clone(&answered));
             let mut client = client.clone();
             tokio::spawn(async move {
-                let mut rng = SplitMix(0x5eed);
-                let mut seen = HashSet::new();
-                let mut point = |rng: &mut SplitMix| loop {
-                    let n = nodes[(rng.next_u64() % nodes.len() as u64) as usize];
-                    let p: [f64; 3] = std::array::from_fn(|k| {
-                        (n[k] + rng.uniform(-0.03, 0.03)).clamp(lo[k] + 0.002, hi[k] - 0.002)
-                    });
-                    if seen.insert(p.map(|v| (v * 1000.0).round() as i64)) {
-                        return p;
-                    }
-                };
+                let mut near = NearNodes::new(nodes, (lo, hi), 0x5eed);
                 let mut i = 0_u64;
                 while !stop.load(Ordering::Relaxed) {
                     i += 1;
                     let result = if i.is_multiple_of(2) {
-                        let (a, b) = (point(&mut rng), point(&mut rng));
+                        let (a, b) = (near.next(), near.next());
                         match client.query_path(ask(p3(a), p3(b))).await {
                             Ok(r) => {
                                 acknowledged
@@ -468,7 +492,7 @@ async fn kill_9_during_queries_leaves_only_whole_entries_and_every_acknowledged_
                         }
                     } else {
                         let asked: Vec<([f64; 3], [f64; 3])> =
-                            (0..3).map(|_| (point(&mut rng), point(&mut rng))).collect();
+                            (0..3).map(|_| (near.next(), near.next())).collect();
                         let pairs = asked
                             .iter()
                             .map(|&(a, b)| PointPair {
@@ -1023,6 +1047,119 @@ async fn bad_requests_do_not_stop_the_server() {
             .expect("GetStats")
             .into_inner();
         assert!(stats.failures >= 1, "{stats:?}");
+    })
+    .await;
+}
+
+/// Sets the soft file-size limit of process `pid` (`prlimit`, util-linux; the hard limit is
+/// left alone, so no privilege is needed to raise it back): `1` makes every write of the server
+/// beyond its files' first byte fail with EFBIG, as a full disk fails it with ENOSPC.
+fn file_size_limit(pid: u32, limit: &str) {
+    let out = std::process::Command::new("prlimit")
+        .args(["--pid", &pid.to_string(), &format!("--fsize={limit}:")])
+        .output()
+        .expect("prlimit (util-linux) runs");
+    assert!(out.status.success(), "prlimit: {out:?}");
+}
+
+/// Polls health until it is `want`; panics after `timeout`.
+async fn wait_health(channel: &Channel, want: ServingStatus, timeout: Duration) {
+    let t0 = Instant::now();
+    while health(channel, SERVICE_NAME).await != want {
+        assert!(
+            t0.elapsed() < timeout,
+            "health not {want:?} within {timeout:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn failed_writes_turn_health_not_serving_and_the_server_recovers_without_a_restart() {
+    bounded("failed_writes_recover", async {
+        let dir = tempfile::tempdir().expect("a temp dir");
+        let scenario = table_scenario(dir.path());
+        let db = dir.path().join("db");
+        let ws = Workspace::load(&scenario).expect("the scenario loads");
+        let bounds = (ws.params().bounds_min, ws.params().bounds_max);
+        let mut server = Server::start_logged(&scenario, &db, &[], LOG);
+        let channel = server.channel().await;
+        wait_serving(&channel, SERVICE_NAME, Duration::from_secs(60)).await;
+        let mut client = ReachabilityClient::new(channel.clone());
+        let nodes = graph(&mut client)
+            .await
+            .nodes
+            .iter()
+            .map(|n| arr(n.position))
+            .collect();
+        let mut near = NearNodes::new(nodes, bounds, 0xfa17);
+        // Every answer heard (acknowledged: on disk when it came), with its cost.
+        let mut heard: Vec<([f64; 3], [f64; 3], f64)> = Vec::new();
+        let mut answer_new = async |client: &mut Client, heard: &mut Vec<_>, want: usize| {
+            let mut failures = Vec::new();
+            for _ in 0..200 {
+                if heard.len() >= want || failures.len() >= 3 {
+                    break;
+                }
+                let (a, b) = (near.next(), near.next());
+                match client.query_path(ask(p3(a), p3(b))).await {
+                    Ok(r) => heard.push((a, b, r.into_inner().cost)),
+                    Err(e) if e.code() == Code::NotFound => {}
+                    Err(e) => failures.push(e),
+                }
+            }
+            failures
+        };
+        let failures = answer_new(&mut client, &mut heard, 5).await;
+        assert!(failures.is_empty(), "before the fault: {failures:?}");
+        assert_eq!(heard.len(), 5);
+
+        // Writes fail: new answers are errors (the process is not killed by SIGXFSZ), health
+        // goes NOT_SERVING, library answers are still given.
+        file_size_limit(server.pid(), "1");
+        let failures = answer_new(&mut client, &mut heard, usize::MAX).await;
+        assert_eq!(
+            heard.len(),
+            5,
+            "an answer acknowledged while no write could succeed"
+        );
+        assert_eq!(failures.len(), 3);
+        for e in &failures {
+            assert_eq!(e.code(), Code::Internal, "{e:?}");
+            assert!(e.message().contains("solution library"), "{e:?}");
+        }
+        wait_health(&channel, ServingStatus::NotServing, Duration::from_secs(10)).await;
+        let (a, b, cost) = heard[0];
+        let again = client
+            .query_path(ask(p3(a), p3(b)))
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(again.from_library && again.cost == cost, "{again:?}");
+
+        // Writes succeed again: SERVING without a restart, and new answers are acknowledged.
+        file_size_limit(server.pid(), "unlimited");
+        wait_health(&channel, ServingStatus::Serving, Duration::from_secs(20)).await;
+        let failures = answer_new(&mut client, &mut heard, 10).await;
+        assert!(failures.is_empty(), "after the fault: {failures:?}");
+        assert_eq!(heard.len(), 10);
+
+        // Nothing acknowledged is lost, before or after the fault, even by kill -9.
+        let status = server.signal("KILL");
+        assert_eq!(status.signal(), Some(9), "{status:?}");
+        drop(client);
+        drop(server);
+        let store = SledStore::open(&db).expect("the db opens after the fault and the kill");
+        let sig = ws.signature();
+        for (a, b, cost) in &heard {
+            let (key, _) = PathKey::new(&nalgebra::Point3::from(*a), &nalgebra::Point3::from(*b));
+            let stored = store.get_path(sig, &key).unwrap();
+            let stored = stored.unwrap_or_else(|| panic!("acknowledged {a:?} -> {b:?} lost"));
+            assert!(
+                (stored.cost - cost).abs() <= 1e-9 * cost.max(1.0),
+                "{a:?} -> {b:?}"
+            );
+        }
     })
     .await;
 }

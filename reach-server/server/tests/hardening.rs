@@ -608,3 +608,25 @@ fn the_connection_cap_fits_under_the_open_file_limit() {
     assert!(!log.contains("lowered"), "{log}");
     assert!(log.contains("max_connections=20"), "{log}");
 }
+
+#[test]
+fn an_error_with_stderr_on_a_full_disk_exits_1_not_by_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full");
+    let Ok(full) = full else {
+        eprintln!("note: /dev/full is not there; skipped");
+        return;
+    };
+    let status = common::server_command(
+        &dir.path().join("no-such-scenario.toml"),
+        &dir.path().join("db"),
+        &[],
+        "info",
+    )
+    .stdout(std::process::Stdio::null())
+    .stderr(full)
+    .status()
+    .unwrap();
+    // 101 is a panic (eprintln! panics when it cannot write).
+    assert_eq!(status.code(), Some(1), "{status:?}");
+}
