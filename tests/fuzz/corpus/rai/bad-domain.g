@@ -1,0 +1,9 @@
+QUIT
+WAIT
+
+FOL_World{
+  hasWait=false
+}
+DecisionRule pick {
+ X, Y
+}
