@@ -1082,7 +1082,10 @@ async fn failed_writes_turn_health_not_serving_and_the_server_recovers_without_a
         let db = dir.path().join("db");
         let ws = Workspace::load(&scenario).expect("the scenario loads");
         let bounds = (ws.params().bounds_min, ws.params().bounds_max);
-        let mut server = Server::start_logged(&scenario, &db, &[], LOG);
+        // The log to /dev/null: the test's stderr may be a file (as in CI), and under the
+        // file-size limit below every log line written to a file fails too, which makes sled's
+        // failed write (and the flush after it) take another, slower path than a full disk does.
+        let mut server = Server::start_quiet(&scenario, &db, &[]);
         let channel = server.channel().await;
         wait_serving(&channel, SERVICE_NAME, Duration::from_secs(60)).await;
         let mut client = ReachabilityClient::new(channel.clone());

@@ -29,6 +29,9 @@ use reach_core::store::records::*;
 use reach_core::store::{PathKey, Store, StoreError, StoredPath, lock};
 use serde::{Deserialize, Serialize};
 
+/// The longest [`Store::flush`] waits for sled's flush before it reports an error.
+const FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Interval of sled's own background flush, milliseconds.
 const SLED_FLUSH_EVERY_MS: u64 = 500;
 
@@ -251,6 +254,37 @@ impl SledStore {
     }
 
     /// Maps a sled error during normal operation to [`StoreError::Backend`].
+    /// sled's flush, given at most [`FLUSH_TIMEOUT`]: after a failed write sled's flush can
+    /// wait forever for the log to become stable (seen with a file-size limit), and a caller
+    /// holding the manifest lock or waiting to acknowledge an answer must get an error instead.
+    /// A flush that times out is left running on its own thread (it holds the database open, so
+    /// reopening it then fails as locked until the process restarts).
+    fn bounded_flush(&self) -> Result<(), StoreError> {
+        let db = self.db.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::Builder::new()
+            .name("sled-flush".to_owned())
+            .spawn(move || {
+                let _ = tx.send(db.flush());
+            })
+            .map_err(|e| StoreError::Backend {
+                path: self.dir.display().to_string(),
+                message: format!("cannot start a flush thread: {e}"),
+            })?;
+        match rx.recv_timeout(FLUSH_TIMEOUT) {
+            Ok(Ok(_bytes)) => Ok(()),
+            Ok(Err(e)) => Err(self.backend("flushing to disk", e)),
+            Err(_) => Err(StoreError::Backend {
+                path: self.dir.display().to_string(),
+                message: format!(
+                    "flushing to disk did not finish within {} s (the disk is failing or full); \
+                     a restart may be needed once it is back",
+                    FLUSH_TIMEOUT.as_secs()
+                ),
+            }),
+        }
+    }
+
     fn backend(&self, doing: &str, e: sled::Error) -> StoreError {
         StoreError::Backend {
             path: self.dir.display().to_string(),
@@ -406,10 +440,7 @@ impl Store for SledStore {
         let mut state = lock(&self.manifest);
         // Counted before the flush: every record counted is durable once it returns.
         let paths = self.path_total.load(Ordering::Relaxed);
-        let _bytes = self
-            .db
-            .flush()
-            .map_err(|e| self.backend("flushing to disk", e))?;
+        self.bounded_flush()?;
         let next = Manifest {
             paths,
             graphs: state

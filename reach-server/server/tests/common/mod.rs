@@ -58,6 +58,12 @@ impl Server {
         Server::start_with_stderr(scenario, db, extra, log, Stdio::inherit())
     }
 
+    /// [`Server::start_logged`] with the child's log discarded (`/dev/null`): for a test that
+    /// limits the child's file sizes, under which writing its log to a file would fail too.
+    pub(crate) fn start_quiet(scenario: &Path, db: &Path, extra: &[&str]) -> Server {
+        Server::start_with_stderr(scenario, db, extra, "info", Stdio::null())
+    }
+
     /// [`Server::start_logged`] with the child's stderr (its log) written to `log_file`.
     pub(crate) fn start_log_to(
         scenario: &Path,
