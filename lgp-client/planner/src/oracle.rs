@@ -351,23 +351,42 @@ impl ReachOracle for Grpc {
     }
 }
 
+/// Nodes per GetGraph page (with their edges about 1 MiB, a quarter of a client's default
+/// message limit).
+const GRAPH_PAGE_NODES: u32 = 2_000;
+
 impl Grpc {
-    /// The server's whole graph (GetGraph), as a snapshot.
+    /// The server's whole graph (GetGraph, page by page), as a snapshot.
     ///
     /// # Errors
     /// The RPC's failure, or [`OracleError::Service`] naming what is malformed in the reply.
     pub fn graph(&self) -> Result<reach_core::graph::GraphSnapshot, OracleError> {
-        let mut request = tonic::Request::new(proto::GetGraphRequest {
-            workspace_signature: self.signature.clone(),
-        });
-        request.set_timeout(self.timeout);
-        let mut client = self.client.clone();
-        let g = self
-            .runtime
-            .block_on(client.get_graph(request))
-            .map_err(|s| status_error(&s))?
-            .into_inner();
-        reach_core::graph::GraphSnapshot::try_from(g)
+        let mut whole = proto::Graph::default();
+        let mut token = String::new();
+        loop {
+            let mut request = tonic::Request::new(proto::GetGraphRequest {
+                workspace_signature: self.signature.clone(),
+                page_size: GRAPH_PAGE_NODES,
+                page_token: std::mem::take(&mut token),
+            });
+            request.set_timeout(self.timeout);
+            let mut client = self.client.clone();
+            let page = self
+                .runtime
+                .block_on(client.get_graph(request))
+                .map_err(|s| status_error(&s))?
+                .into_inner();
+            whole.nodes.extend(page.nodes);
+            whole.edges.extend(page.edges);
+            whole.removed_edges.extend(page.removed_edges);
+            whole.workspace_signature = page.workspace_signature;
+            whole.built = page.built;
+            if page.next_page_token.is_empty() {
+                break;
+            }
+            token = page.next_page_token;
+        }
+        reach_core::graph::GraphSnapshot::try_from(whole)
             .map_err(|e| OracleError::Service(format!("GetGraph: {e}")))
     }
 

@@ -353,10 +353,36 @@ class ReachClient:
                 start=_point(start, f"pairs[{i}].start"), goal=_point(goal, f"pairs[{i}].goal")
             )
 
-    def graph(self, signature: str | None = None, *, timeout: Timeout = ...) -> Graph:
-        """A copy of the whole graph: nodes, edges and removed (colliding) edges."""
-        request = pb.GetGraphRequest(workspace_signature=self._sig(signature))
-        g = self._call(self._stub.GetGraph, request, timeout)
+    def graph(
+        self, signature: str | None = None, *, timeout: Timeout = ..., page_size: int = 2000
+    ) -> Graph:
+        """A copy of the whole graph: nodes, edges and removed (colliding) edges.
+
+        Read in pages of ``page_size`` nodes (each with its edges), so that no reply nears a
+        client's message limit; ``timeout`` applies to each page.
+        """
+        if page_size < 1:
+            raise InvalidArgument(
+                "INVALID_ARGUMENT", f"page_size must be at least 1, got {page_size}"
+            )
+        sig = self._sig(signature)
+        token = ""
+        pages = []
+        while True:
+            request = pb.GetGraphRequest(
+                workspace_signature=sig, page_size=page_size, page_token=token
+            )
+            pages.append(self._call(self._stub.GetGraph, request, timeout))
+            token = pages[-1].next_page_token
+            if not token:
+                break
+        g = pb.Graph(
+            nodes=[n for p in pages for n in p.nodes],
+            edges=[e for p in pages for e in p.edges],
+            removed_edges=[e for p in pages for e in p.removed_edges],
+            workspace_signature=pages[-1].workspace_signature,
+            built=pages[-1].built,
+        )
         nodes = sorted(g.nodes, key=lambda n: n.id)
         return Graph(
             nodes=Nodes(
@@ -397,6 +423,8 @@ class ReachClient:
             edge_count=int(s.edge_count),
             library_latency=_latency(s.library_latency),
             graph_latency=_latency(s.graph_latency),
+            nodes_evicted=int(s.nodes_evicted),
+            library_paths_evicted=int(s.library_paths_evicted),
         )
 
     def health(self, service: str = "", *, timeout: Timeout = ...) -> str:

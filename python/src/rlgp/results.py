@@ -226,6 +226,10 @@ class Stats:
     edge_count: int
     library_latency: Latency
     graph_latency: Latency
+    #: Query-added nodes evicted under the server's node cap (``--max-nodes``) since it started.
+    nodes_evicted: int = 0
+    #: Library paths evicted under the server's cap (``--max-library-paths``) since it started.
+    library_paths_evicted: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain dict (JSON-serialisable)."""

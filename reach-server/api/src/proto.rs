@@ -274,6 +274,7 @@ impl Graph {
             counters: _,      // in GetStats
         } = snap;
         Graph {
+            next_page_token: String::new(),
             nodes: nodes.into_iter().map(Node::from).collect(),
             edges: edges
                 .into_iter()
@@ -349,6 +350,7 @@ impl TryFrom<Graph> for reach_core::graph::GraphSnapshot {
             removed_edges,
             workspace_signature: _, // checked by the caller against its own workspace
             built,
+            next_page_token: _, // a page's place in a paged read, not part of the graph
         } = g;
         let mut nodes = Vec::with_capacity(wire_nodes.len());
         for n in wire_nodes {
@@ -452,6 +454,7 @@ impl From<reach_core::engine::EngineStats> for Stats {
             edges,
             library_latency,
             graph_latency,
+            library_evicted,
         } = s;
         let reach_core::graph::GraphCounters {
             queries: graph_queries,
@@ -460,6 +463,7 @@ impl From<reach_core::engine::EngineStats> for Stats {
             nodes_enhanced,
             nodes_replaced,
             nodes_removed,
+            nodes_evicted,
         } = graph;
         Stats {
             queries,
@@ -476,6 +480,8 @@ impl From<reach_core::engine::EngineStats> for Stats {
             edge_count: u64_of(edges),
             library_latency: Some(library_latency.into()),
             graph_latency: Some(graph_latency.into()),
+            nodes_evicted,
+            library_paths_evicted: library_evicted,
         }
     }
 }

@@ -8,6 +8,11 @@
 //! the graph and stores the answer. The graph is saved to the store after a build and by
 //! [`Engine::flush`] when it has changed.
 //!
+//! Bounds ([`EngineLimits`]): a long-lived engine (a server's) caps the graph's nodes (query
+//! endpoints leave, least recently used first) and the library's paths (least recently
+//! answered first); [`Engine::open`] has no caps, as a planner's in-process graph lives for one
+//! run.
+//!
 //! Durability ([`Durability`]): with [`Durability::Acknowledged`] an answer is returned only
 //! once it is on disk, the answers written meanwhile sharing one flush ([`GroupCommit`]); with
 //! [`Durability::Periodic`] (the default of [`Engine::open`]) the caller's own flushes make
@@ -23,11 +28,12 @@ use nalgebra::Point3;
 pub use crate::commit::Durability;
 use crate::commit::{GroupCommit, Ticket};
 use crate::graph::{
-    self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphSnapshot, PathAnswer,
-    QueryError, ReachGraph, Repairs,
+    self, BuildProgress, BuildReport, GraphCounters, GraphError, GraphLimits, GraphSnapshot,
+    PathAnswer, QueryError, ReachGraph, Repairs,
 };
+use crate::recency::Recency;
 use crate::stop::{Stop, Stopped};
-use crate::store::{PathKey, Store, StoreError, StoredPath};
+use crate::store::{PathKey, Store, StoreError, StoredPath, lock};
 use crate::workspace::Workspace;
 
 /// The store while [`Engine::reopen_store`] replaces it: every call fails, saying so.
@@ -49,6 +55,9 @@ impl Store for Reopening {
         Err(Reopening::error())
     }
     fn put_path(&self, _: &str, _: &PathKey, _: &StoredPath) -> Result<(), StoreError> {
+        Err(Reopening::error())
+    }
+    fn remove_paths(&self, _: &str, _: &[PathKey]) -> Result<usize, StoreError> {
         Err(Reopening::error())
     }
     fn path_count(&self, _: &str) -> Result<usize, StoreError> {
@@ -196,6 +205,8 @@ pub struct EngineStats {
     pub library_latency: LatencySummary,
     /// Latency of graph answers.
     pub graph_latency: LatencySummary,
+    /// Library paths evicted under [`EngineLimits::max_library_paths`] since the engine opened.
+    pub library_evicted: u64,
 }
 
 /// What `stats` and `is_built` report about the graph, refreshed whenever the graph changes, so
@@ -227,6 +238,17 @@ struct Latencies {
     graph: VecDeque<f64>,
 }
 
+/// What a long-lived engine keeps (see the module docs): the graph's bounds and the library's
+/// size. The default has no caps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct EngineLimits {
+    /// Bounds on the graph ([`GraphLimits`]).
+    pub graph: GraphLimits,
+    /// Most paths the library keeps for this workspace: beyond it the least recently answered
+    /// tenth goes at once (so eviction is not paid on every write). `None`: no cap.
+    pub max_library_paths: Option<usize>,
+}
+
 /// Graph + library + statistics of one workspace.
 #[derive(Debug)]
 pub struct Engine {
@@ -242,6 +264,12 @@ pub struct Engine {
     latencies: Mutex<Latencies>,
     durability: Durability,
     commit: GroupCommit,
+    /// Most library paths kept ([`EngineLimits::max_library_paths`]).
+    max_library_paths: Option<usize>,
+    /// The library's keys by last answer, tracked only under a cap.
+    library: Mutex<Recency<[u8; 48]>>,
+    /// Library paths evicted under the cap since the engine opened.
+    evicted_paths: AtomicU64,
 }
 
 impl Engine {
@@ -300,7 +328,81 @@ impl Engine {
             latencies: Mutex::new(Latencies::default()),
             durability: Durability::default(),
             commit: GroupCommit::new(),
+            max_library_paths: None,
+            library: Mutex::new(Recency::default()),
+            evicted_paths: AtomicU64::new(0),
         })
+    }
+
+    /// This engine with `limits`, applied at once: a graph or library over its cap is cut
+    /// down now (the library's stored paths count as used least recently, in key order).
+    ///
+    /// # Errors
+    /// [`EngineError::Store`] when the library cannot be listed or cut down.
+    pub fn with_limits(mut self, limits: EngineLimits) -> Result<Engine, EngineError> {
+        {
+            let mut g = self.lock_graph();
+            g.set_limits(limits.graph);
+            self.refresh(&g);
+        }
+        self.max_library_paths = limits.max_library_paths;
+        if limits.max_library_paths.is_some() {
+            let stored = self.store().paths(self.ws.signature())?;
+            let mut library = lock(&self.library);
+            for (key, _) in stored {
+                library.touch(key.to_bytes());
+            }
+            library.advance();
+            drop(library);
+            self.evict_library()?;
+        }
+        Ok(self)
+    }
+
+    /// The limits in force.
+    pub fn limits(&self) -> EngineLimits {
+        EngineLimits {
+            graph: self.lock_graph().limits(),
+            max_library_paths: self.max_library_paths,
+        }
+    }
+
+    /// Notes a library answer or write of `key` (under a cap only).
+    fn used(&self, key: &PathKey) {
+        if self.max_library_paths.is_some() {
+            let mut library = lock(&self.library);
+            library.touch(key.to_bytes());
+            library.advance();
+        }
+    }
+
+    /// Removes the least recently answered paths while the library is over its cap: down to
+    /// nine tenths of it, in one removal.
+    fn evict_library(&self) -> Result<(), EngineError> {
+        let Some(cap) = self.max_library_paths else {
+            return Ok(());
+        };
+        let victims = {
+            let mut library = lock(&self.library);
+            if library.len() <= cap {
+                return Ok(());
+            }
+            let n = library.len() - (cap - cap / 10);
+            library.pop_oldest(n)
+        };
+        let keys: Vec<PathKey> = victims
+            .iter()
+            .filter_map(|b| PathKey::from_bytes(b))
+            .collect();
+        let removed = self.store().remove_paths(self.ws.signature(), &keys)?;
+        self.evicted_paths
+            .fetch_add(removed as u64, Ordering::Relaxed);
+        tracing::debug!(
+            removed,
+            cap,
+            "library over its cap: least recently answered paths evicted"
+        );
+        Ok(())
     }
 
     /// This engine with `durability`: whether an answer is returned only once it is on disk.
@@ -447,12 +549,14 @@ impl Engine {
         let store = self.store();
         if let Some(hit) = store.get_path(sig, &key)? {
             let pending = self.pending(&key);
+            self.used(&key);
             return Ok((self.library_answer(hit, reversed, t0), pending));
         }
         let mut g = self.lock_graph();
         if let Some(hit) = store.get_path(sig, &key)? {
             drop(g);
             let pending = self.pending(&key);
+            self.used(&key);
             return Ok((self.library_answer(hit, reversed, t0), pending));
         }
         stop.check().map_err(QueryError::from)?;
@@ -481,6 +585,11 @@ impl Engine {
         };
         drop(g);
         saved?;
+        self.used(&key);
+        if let Err(e) = self.evict_library() {
+            // The answer stands; the library stays over its cap until a removal succeeds.
+            tracing::warn!("cannot evict library paths over the cap: {e}");
+        }
         self.record(t0, false);
         Ok((PathResult::from(answer), ticket))
     }
@@ -549,6 +658,7 @@ impl Engine {
             Some(_) if self.pending(&key).is_some() => Ok(None),
             Some(hit) => {
                 self.queries.fetch_add(1, Ordering::Relaxed);
+                self.used(&key);
                 Ok(Some(self.library_answer(hit, reversed, t0)))
             }
             None => Ok(None),
@@ -663,6 +773,7 @@ impl Engine {
             edges,
             library_latency: summarise(&lat.library),
             graph_latency: summarise(&lat.graph),
+            library_evicted: self.evicted_paths.load(Ordering::Relaxed),
         }
     }
 

@@ -36,6 +36,7 @@ use robots::{FkState, IkOptions, IkSolution, IkSolver};
 use serde::{Deserialize, Serialize};
 
 use crate::params::GraphParams;
+use crate::recency::Recency;
 use crate::stop::{Stop, Stopped};
 use crate::workspace::Workspace;
 
@@ -69,6 +70,30 @@ impl NodeOrigin {
             NodeOrigin::Sampled => "sampled",
             NodeOrigin::Enhanced => "enhanced",
             NodeOrigin::Endpoint => "endpoint",
+        }
+    }
+}
+
+/// Bounds on what queries leave behind in a graph that lives long (a server's, answering many
+/// planners for days). The graph's build (its sampled nodes and the enhancement that joined
+/// them) is never evicted; see [`ReachGraph::set_limits`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GraphLimits {
+    /// Most nodes the graph keeps after a query. Beyond it, the nodes queries added (their
+    /// endpoints, enhancement samples and bridges) leave, the least recently used first, with
+    /// their edges; a node on an answered path counts as used. `None`: no cap, every endpoint stays (a
+    /// planner's in-process graph, which lives for one run, learns from all of them).
+    pub max_nodes: Option<usize>,
+    /// Most removed edges remembered, oldest forgotten first (the `edges_removed` counter
+    /// keeps the total).
+    pub max_removed_log: usize,
+}
+
+impl Default for GraphLimits {
+    fn default() -> GraphLimits {
+        GraphLimits {
+            max_nodes: None,
+            max_removed_log: 100_000,
         }
     }
 }
@@ -129,6 +154,10 @@ pub struct GraphCounters {
     pub nodes_replaced: u64,
     /// Nodes removed (lost every edge and no replacement could connect).
     pub nodes_removed: u64,
+    /// Query-added nodes evicted to keep the graph within its node cap (not persisted: a
+    /// count since this process started).
+    #[serde(skip)]
+    pub nodes_evicted: u64,
 }
 
 /// Build progress, reported after every batch of IK validations.
@@ -296,6 +325,49 @@ pub struct GraphSnapshot {
     pub counters: GraphCounters,
 }
 
+impl GraphSnapshot {
+    /// One page of this snapshot: the first `size` nodes (at least one) with ids after `after`
+    /// (from the start without), and the edges and removed edges whose smaller node id lies
+    /// among them, or after them when this is the last page, so that the pages of one snapshot
+    /// hold every node and edge exactly once. Returns the page and, while more nodes follow,
+    /// the last node id it holds (where the next page starts).
+    pub fn page(self, after: Option<u32>, size: usize) -> (GraphSnapshot, Option<u32>) {
+        let GraphSnapshot {
+            nodes,
+            edges,
+            removed,
+            next_id,
+            built,
+            build_seconds,
+            counters,
+        } = self;
+        let rest: Vec<Node> = nodes
+            .into_iter()
+            .filter(|n| after.is_none_or(|a| n.id > a))
+            .collect();
+        let more = rest.len() > size.max(1);
+        let nodes: Vec<Node> = rest.into_iter().take(size.max(1)).collect();
+        let last = nodes.last().map(|n| n.id);
+        let mine = |a: u32, b: u32| {
+            let low = a.min(b);
+            after.is_none_or(|x| low > x) && (!more || last.is_some_and(|l| low <= l))
+        };
+        let page = GraphSnapshot {
+            nodes,
+            edges: edges.into_iter().filter(|e| mine(e.0, e.1)).collect(),
+            removed: removed
+                .into_iter()
+                .filter(|r| mine(r.from_id, r.to_id))
+                .collect(),
+            next_id,
+            built,
+            build_seconds,
+            counters,
+        };
+        (page, if more { last } else { None })
+    }
+}
+
 /// The reachability graph of one workspace. Queries repair it, so they take `&mut self`; wrap it
 /// in a lock to share it.
 #[derive(Debug)]
@@ -310,6 +382,9 @@ pub struct ReachGraph {
     build_seconds: f64,
     counters: GraphCounters,
     state: FkState,
+    limits: GraphLimits,
+    /// Query-added nodes (by id) by last use, for [`GraphLimits::max_nodes`].
+    recency: Recency<u32>,
 }
 
 /// A validated sample: end-effector position, configuration, IK cost.
@@ -339,7 +414,24 @@ impl ReachGraph {
             build_seconds: 0.0,
             counters: GraphCounters::default(),
             state,
+            limits: GraphLimits::default(),
+            recency: Recency::default(),
         }
+    }
+
+    /// Sets the bounds on what queries leave behind and applies them at once (nodes evicted,
+    /// the removed-edge log trimmed). Of the nodes restored from a snapshot only endpoints
+    /// may leave (the snapshot does not record which enhancement samples the build made); they
+    /// count towards the cap all the same.
+    pub fn set_limits(&mut self, limits: GraphLimits) {
+        self.limits = limits;
+        self.trim_removed_log();
+        self.evict_over_cap(&[]);
+    }
+
+    /// The bounds in force.
+    pub fn limits(&self) -> GraphLimits {
+        self.limits
     }
 
     /// The workspace.
@@ -599,6 +691,32 @@ impl ReachGraph {
         }
         stop.check()?;
         self.counters.queries += 1;
+        let out = self.query_attached(start, goal, start_q, goal_q, stop);
+        self.recency.advance();
+        let keep: Vec<u32> = out
+            .as_ref()
+            .map(|a| {
+                [a.node_ids.first(), a.node_ids.last()]
+                    .into_iter()
+                    .flatten()
+                    .copied()
+                    .collect()
+            })
+            .unwrap_or_default();
+        self.evict_over_cap(&keep);
+        out
+    }
+
+    /// [`Self::query_anchored`] once its input is checked: attach the ends, solve between
+    /// them, let anchored ends go.
+    fn query_attached(
+        &mut self,
+        start: &Point3<f64>,
+        goal: &Point3<f64>,
+        start_q: Option<&[f64]>,
+        goal_q: Option<&[f64]>,
+        stop: &Stop,
+    ) -> Result<PathAnswer, QueryError> {
         let mut rng = SmallRng::seed_from_u64(query_seed(self.ws.params().seed, start, goal));
         let mut repairs = Repairs::default();
         let s = self.attach(start, start_q, "start", &mut rng, &mut repairs, stop)?;
@@ -619,7 +737,43 @@ impl ReachGraph {
                 self.remove_node(i, false);
             }
         }
+        if let Ok(answer) = &out {
+            for &id in &answer.node_ids {
+                self.recency.refresh(id);
+            }
+        }
         out
+    }
+
+    /// Removes query-added nodes, least recently used first (never those in `keep`), until
+    /// the graph is within [`GraphLimits::max_nodes`] or none is left to remove.
+    fn evict_over_cap(&mut self, keep: &[u32]) {
+        let Some(cap) = self.limits.max_nodes else {
+            return;
+        };
+        while self.graph.node_count() > cap {
+            let Some(id) = self.recency.oldest(keep) else {
+                break;
+            };
+            match self.index.get(&id).copied() {
+                Some(i) => {
+                    self.remove_node(i, false);
+                    self.counters.nodes_evicted += 1;
+                }
+                None => self.recency.forget(id),
+            }
+        }
+    }
+
+    /// Forgets the oldest removed edges beyond [`GraphLimits::max_removed_log`] (in chunks of
+    /// a quarter of the log, so that trimming costs little per removal).
+    fn trim_removed_log(&mut self) {
+        let cap = self.limits.max_removed_log;
+        if self.removed.len() > cap {
+            let keep = cap - cap / 4;
+            let drop = self.removed.len() - keep;
+            self.removed.drain(..drop);
+        }
     }
 
     /// The planning rounds of a query between attached nodes `s` and `g` (see [`Self::query`]).
@@ -776,6 +930,11 @@ impl ReachGraph {
             }
             let id = n.id;
             let pos = n.position;
+            // Restored endpoints may leave again (oldest id first); restored enhancement
+            // samples stay, since the snapshot does not say which of them the build made.
+            if n.origin == NodeOrigin::Endpoint {
+                g.recency.touch(id);
+            }
             let i = g.graph.add_node(n);
             g.index.insert(id, i);
             g.tree.add(&pos, u64::from(id));
@@ -879,6 +1038,7 @@ impl ReachGraph {
         self.tree = KdTree::new();
         self.next_id = 0;
         self.removed.clear();
+        self.recency = Recency::default();
         self.built = false;
     }
 
@@ -901,6 +1061,11 @@ impl ReachGraph {
         });
         self.index.insert(id, i);
         self.tree.add(&position, u64::from(id));
+        // What queries add (endpoints, enhancement, bridges) is a cache that may leave again
+        // under a node cap (GraphLimits); the build's nodes stay.
+        if self.built {
+            self.recency.touch(id);
+        }
         i
     }
 
@@ -909,6 +1074,7 @@ impl ReachGraph {
     fn remove_node(&mut self, i: NodeIndex, counted: bool) {
         if let Some(n) = self.graph.remove_node(i) {
             self.index.remove(&n.id);
+            self.recency.forget(n.id);
             self.tree.remove(&n.position, u64::from(n.id));
             if counted {
                 self.counters.nodes_removed += 1;
@@ -931,6 +1097,7 @@ impl ReachGraph {
                 to_id,
                 reason,
             });
+            self.trim_removed_log();
         }
     }
 
@@ -1096,6 +1263,7 @@ impl ReachGraph {
             && nearest.distance.sqrt() <= SAME_NODE_DISTANCE
             && self.graph.neighbors(j).next().is_some()
         {
+            self.recency.refresh(self.graph[j].id);
             return Ok(j);
         }
         let options = IkOptions {

@@ -5,6 +5,7 @@
 //! - [`params`]: the graph parameters (`[graph]` of a scenario), validated and signed.
 //! - [`graph`]: `constructRG` (sampling validated by IK, k-nearest-neighbour edges by Eq. 3) and
 //!   path queries with lazy repair (edge checks, removal and replanning, Gaussian enhancement).
+//! - [`recency`]: least-recently-used order, what the graph's and the library's caps evict.
 //! - [`stop`]: deadlines and cancellation passed into the engine and the graph.
 //! - [`store`]: the storage trait of the solution library and graph store, its record layout,
 //!   and an in-memory store (the sled one is the `reach-store` crate).
@@ -15,6 +16,7 @@ pub mod commit;
 pub mod engine;
 pub mod graph;
 pub mod params;
+pub mod recency;
 pub mod stop;
 pub mod store;
 pub mod workspace;

@@ -14,7 +14,12 @@
 //!   `enhance_rounds = 0` (the only change) the same queries enhance and replace nothing;
 //! - with `Durability::Acknowledged` a path and a heuristic request return only once their
 //!   answers are on a store that tells written from flushed records (one flush for many pairs);
-//!   with `Durability::Periodic` they return before, and the engine flushes nothing itself.
+//!   with `Durability::Periodic` they return before, and the engine flushes nothing itself;
+//! - under a node cap (`GraphLimits::max_nodes`) the graph never holds more nodes after a query,
+//!   evicts only what queries added (a build node leaves only by repair) and still answers with
+//!   collision-free paths, where the same questions without a cap take it past the cap; under a
+//!   library cap the store never holds more paths, the path asked again and again stays and the
+//!   oldest others go, where without a cap nothing is evicted.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
@@ -23,8 +28,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use nalgebra::Point3;
-use reach_core::engine::{Durability, EngineError, HeuristicAnswer};
-use reach_core::graph::{GraphCounters, NodeOrigin};
+use reach_core::engine::{Durability, EngineError, EngineLimits, HeuristicAnswer};
+use reach_core::graph::{GraphCounters, GraphLimits, NodeOrigin};
 use reach_core::stop::Stop;
 use reach_core::store::{MemoryStore, PathKey, Store, StoreError, StoredPath};
 use reach_core::{Engine, Workspace};
@@ -358,6 +363,9 @@ impl Store for Disk {
         self.written.lock().unwrap().push(key.to_bytes());
         Ok(())
     }
+    fn remove_paths(&self, sig: &str, keys: &[PathKey]) -> Result<usize, StoreError> {
+        self.memory.remove_paths(sig, keys)
+    }
     fn path_count(&self, sig: &str) -> Result<usize, StoreError> {
         self.memory.path_count(sig)
     }
@@ -427,4 +435,145 @@ fn acknowledged_answers_are_durable_when_returned_and_periodic_ones_are_not() {
             }
         }
     }
+}
+
+/// Points on the two tables, on a grid, each a new question's end: `n` pairs, none asked twice.
+fn many_pairs(n: usize) -> Vec<(Point3<f64>, Point3<f64>)> {
+    let grid: Vec<Point3<f64>> = (0..6)
+        .flat_map(|i| {
+            (0..5).map(move |j| {
+                let y = if j % 2 == 0 { 0.7 } else { -0.7 };
+                Point3::new(
+                    1.3 + 0.1 * f64::from(i),
+                    y + 0.12 * f64::from(j) - 0.24,
+                    0.8,
+                )
+            })
+        })
+        .collect();
+    (0..n)
+        .map(|k| (grid[k % grid.len()], grid[(7 * k + 3) % grid.len()]))
+        .filter(|(a, b)| a != b)
+        .collect()
+}
+
+/// Runs `pairs` on an engine with `limits`; returns the engine, the ids of the build's nodes,
+/// the largest node count seen after any query, and the answered paths.
+fn capped_run(
+    ws: &Arc<Workspace>,
+    limits: EngineLimits,
+    pairs: &[(Point3<f64>, Point3<f64>)],
+) -> (Engine, Vec<u32>, usize, Vec<Vec<Vec<f64>>>) {
+    let engine = built_engine(ws).with_limits(limits).unwrap();
+    let build_ids: Vec<u32> = engine.snapshot().nodes.iter().map(|n| n.id).collect();
+    let mut most = 0;
+    let mut paths = Vec::new();
+    for (a, b) in pairs {
+        if let Ok(r) = engine.query_path(a, b) {
+            paths.push(r.path);
+        }
+        most = most.max(engine.graph_size().0);
+    }
+    (engine, build_ids, most, paths)
+}
+
+#[test]
+fn a_node_cap_bounds_the_graph_evicting_only_what_queries_added() {
+    let ws = workspace("n_nodes = 120");
+    let built = built_engine(&ws).graph_size().0;
+    let cap = built + 12;
+    let pairs = many_pairs(40);
+    // Without a cap every endpoint stays: the same questions take the graph past the cap.
+    let (free, _, free_most, _) = capped_run(&ws, EngineLimits::default(), &pairs);
+    assert!(
+        free_most > cap + 20,
+        "uncapped, the graph grew only to {free_most} nodes (cap {cap}): the test asks too little"
+    );
+    assert_eq!(free.stats().graph.nodes_evicted, 0);
+
+    let limits = EngineLimits {
+        graph: GraphLimits {
+            max_nodes: Some(cap),
+            ..GraphLimits::default()
+        },
+        max_library_paths: None,
+    };
+    let (engine, build_ids, most, paths) = capped_run(&ws, limits, &pairs);
+    assert!(
+        most <= cap,
+        "the graph reached {most} nodes over its cap of {cap}"
+    );
+    let stats = engine.stats();
+    assert!(stats.graph.nodes_evicted > 20, "{:?}", stats.graph);
+    // A build node leaves only by repair (counted as removed or replaced), never by eviction.
+    let now: std::collections::HashSet<u32> =
+        engine.snapshot().nodes.iter().map(|n| n.id).collect();
+    let gone = build_ids.iter().filter(|id| !now.contains(id)).count() as u64;
+    assert!(
+        gone <= stats.graph.nodes_removed,
+        "{gone} build nodes gone, {} removed by repair",
+        stats.graph.nodes_removed
+    );
+    // Answers under the cap are still whole, collision-free paths.
+    assert!(
+        paths.len() > pairs.len() / 2,
+        "{} of {} answered",
+        paths.len(),
+        pairs.len()
+    );
+    let density = robots::PathDensity {
+        linear: 0.005,
+        angular: 0.01,
+    };
+    for p in &paths {
+        robots::check_path(ws.model(), ws.world(), p, density, |_| None).unwrap();
+    }
+}
+
+#[test]
+fn a_library_cap_keeps_the_most_recently_answered_paths() {
+    let ws = workspace("n_nodes = 120");
+    let cap = 10;
+    let limits = EngineLimits {
+        graph: GraphLimits::default(),
+        max_library_paths: Some(cap),
+    };
+    let engine = built_engine(&ws).with_limits(limits).unwrap();
+    let sig = ws.signature().to_owned();
+    let pairs = many_pairs(30);
+    let mut answered = Vec::new();
+    for (a, b) in &pairs {
+        if engine.query_path(a, b).is_ok() {
+            answered.push((*a, *b));
+            // A library answer counts as a use: the first pair stays the freshest.
+            let first = answered[0];
+            assert!(engine.query_path(&first.0, &first.1).unwrap().from_library);
+        }
+        let n = engine.store().path_count(&sig).unwrap();
+        assert!(n <= cap, "{n} paths stored, cap {cap}");
+    }
+    assert!(answered.len() > 2 * cap, "{} answered", answered.len());
+    let stats = engine.stats();
+    assert!(stats.library_evicted as usize >= answered.len() - cap);
+    // The pair asked again and again stayed; the oldest others went (asked again, the graph
+    // answers them).
+    let stored = |(a, b): (Point3<f64>, Point3<f64>)| {
+        let (key, _) = PathKey::new(&a, &b);
+        engine.store().get_path(&sig, &key).unwrap().is_some()
+    };
+    assert!(stored(answered[0]));
+    assert!(!stored(answered[1]));
+    assert!(stored(*answered.last().unwrap()));
+    // Without a cap, nothing is evicted.
+    let free = built_engine(&ws);
+    // (Distinct questions: a pair and the same pair turned round share one record.)
+    let solved = answered
+        .iter()
+        .filter(|(a, b)| free.query_path(a, b).is_ok())
+        .map(|(a, b)| PathKey::new(a, b).0.to_bytes())
+        .collect::<std::collections::HashSet<_>>()
+        .len();
+    assert!(solved > cap, "{solved} answered without a cap");
+    assert_eq!(free.store().path_count(&sig).unwrap(), solved);
+    assert_eq!(free.stats().library_evicted, 0);
 }

@@ -22,7 +22,8 @@ use std::time::Duration;
 
 use anyhow::anyhow;
 use clap::Parser;
-use reach_core::engine::{Durability, Engine};
+use reach_core::engine::{Durability, Engine, EngineLimits};
+use reach_core::graph::GraphLimits;
 use reach_core::store::Store;
 use reach_core::workspace::Workspace;
 use reach_server::service::{self, ReachService, ServeOptions};
@@ -61,6 +62,17 @@ struct Cli {
     /// lose those of the last second, already returned.
     #[arg(long, value_enum, value_name = "MODE", default_value_t = DurabilityArg::Acknowledged)]
     durability: DurabilityArg,
+    /// Most nodes the graph keeps. Query endpoints (and the enhancement samples that joined
+    /// them) stay while they fit and leave least recently used first beyond it; the build's
+    /// nodes always stay. Default: 4 times `[graph] n_nodes`, at least `n_nodes` + 2000.
+    #[arg(long, value_name = "N",
+          value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    max_nodes: Option<u64>,
+    /// Most paths the solution library keeps for this workspace; beyond it the least recently
+    /// answered tenth is removed (and answered from the graph again when asked).
+    #[arg(long, value_name = "N", default_value_t = 20_000,
+          value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
+    max_library_paths: u64,
     /// Do not build the graph at start (clients call BuildGraph).
     #[arg(long)]
     no_build: bool,
@@ -244,8 +256,10 @@ async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
     let db = cli.db.clone();
     let recover = cli.recover;
     let durability = Durability::from(cli.durability);
+    let (max_nodes, max_library_paths) = (cli.max_nodes, cli.max_library_paths);
     tokio::task::spawn_blocking(move || -> anyhow::Result<Engine> {
         let ws = Workspace::load(&scenario)?;
+        let limits = server_limits(ws.params().n_nodes, max_nodes, max_library_paths);
         tracing::info!(
             scenario = %scenario.display(),
             robot = ws.model().name(),
@@ -262,10 +276,36 @@ async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
             SledStore::open(&db)?
         };
         let store: Arc<dyn Store> = Arc::new(store);
-        Ok(Engine::open(Arc::new(ws), store)?.with_durability(durability))
+        let engine = Engine::open(Arc::new(ws), store)?
+            .with_durability(durability)
+            .with_limits(limits)?;
+        tracing::info!(
+            max_nodes = limits.graph.max_nodes,
+            max_library_paths = limits.max_library_paths,
+            "limits"
+        );
+        Ok(engine)
     })
     .await
     .map_err(|e| anyhow!("startup task failed: {e}"))?
+}
+
+/// Removed edges a server's graph remembers (GetGraph lists them; the counter keeps the total).
+const MAX_REMOVED_LOG: usize = 10_000;
+
+/// The caps of a server's engine: `--max-nodes` (default 4 x `n_nodes`, at least `n_nodes` +
+/// 2000) and `--max-library-paths`.
+fn server_limits(n_nodes: usize, max_nodes: Option<u64>, max_library_paths: u64) -> EngineLimits {
+    let nodes = max_nodes
+        .map(|n| usize::try_from(n).unwrap_or(usize::MAX))
+        .unwrap_or_else(|| (4 * n_nodes).max(n_nodes + 2000));
+    EngineLimits {
+        graph: GraphLimits {
+            max_nodes: Some(nodes),
+            max_removed_log: MAX_REMOVED_LOG,
+        },
+        max_library_paths: Some(usize::try_from(max_library_paths).unwrap_or(usize::MAX)),
+    }
 }
 
 /// Flushes the solution library every [`FLUSH_EVERY`] until aborted.

@@ -441,10 +441,19 @@ impl ReachService {
 
     async fn get_graph_inner(&self, req: proto::GetGraphRequest) -> Result<proto::Graph, Status> {
         self.check_signature(&req.workspace_signature)?;
+        let after = page_start(&req.page_token)?;
+        let size = req.page_size as usize;
         let engine = Arc::clone(&self.engine);
         let graph = blocking("GetGraph", move || {
             let signature = engine.workspace().signature().to_string();
-            let graph = proto::Graph::from_snapshot(engine.snapshot(), &signature);
+            let snapshot = engine.snapshot();
+            let (snapshot, next) = if size == 0 {
+                (snapshot, None)
+            } else {
+                snapshot.page(after, size)
+            };
+            let mut graph = proto::Graph::from_snapshot(snapshot, &signature);
+            graph.next_page_token = next.map(page_token).unwrap_or_default();
             let len = graph.encoded_len();
             (graph, len)
         })
@@ -453,7 +462,7 @@ impl ReachService {
         if len > MAX_ENCODING_MESSAGE_SIZE {
             return Err(Status::resource_exhausted(format!(
                 "the graph encodes to {len} bytes ({} nodes, {} edges), over the server's \
-                 {MAX_ENCODING_MESSAGE_SIZE}-byte message limit",
+                 {MAX_ENCODING_MESSAGE_SIZE}-byte message limit: ask in pages (page_size)",
                 graph.nodes.len(),
                 graph.edges.len()
             )));
@@ -466,6 +475,32 @@ impl ReachService {
         let stats = blocking("GetStats", move || engine.stats()).await?;
         Ok(stats.into())
     }
+}
+
+/// The token of the GetGraph page that starts after node `last`.
+fn page_token(last: u32) -> String {
+    format!("after-node-{last}")
+}
+
+/// Where the GetGraph page of `token` starts: `None` for the first page.
+///
+/// # Errors
+/// INVALID_ARGUMENT for a token this server does not give.
+fn page_start(token: &str) -> Result<Option<u32>, Status> {
+    if token.is_empty() {
+        return Ok(None);
+    }
+    token
+        .strip_prefix("after-node-")
+        .and_then(|n| n.parse::<u32>().ok())
+        .map(Some)
+        .ok_or_else(|| {
+            Status::invalid_argument(format!(
+                "page_token '{}' is not one this server gives: send the next_page_token of the \
+                 page before, or an empty token for the first page",
+                crate::echo::echo(token)
+            ))
+        })
 }
 
 #[tonic::async_trait]

@@ -1,7 +1,8 @@
 //! End-to-end tests of the `reach-server` binary over real TCP on 127.0.0.1: a path and its
 //! reverse, restarts that answer from the solution library, a changed world that gets no stale
 //! answer, `kill -9` in the middle of a stream of queries, sixteen concurrent clients, a dense
-//! collision check of the returned paths, and bad requests. Every test is bounded in time and
+//! collision check of the returned paths, bad requests, a node cap that holds (`--max-nodes`)
+//! and GetGraph in pages that hold the whole graph once. Every test is bounded in time and
 //! its children are killed even when an assertion fails.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
@@ -1164,5 +1165,133 @@ async fn failed_writes_turn_health_not_serving_and_the_server_recovers_without_a
             );
         }
     })
+    .await;
+}
+
+/// Asks `n` new questions near graph nodes; returns how many had a path.
+async fn new_questions(client: &mut Client, bounds: ([f64; 3], [f64; 3]), n: usize) -> usize {
+    let nodes = graph(client)
+        .await
+        .nodes
+        .iter()
+        .map(|x| arr(x.position))
+        .collect();
+    let mut near = NearNodes::new(nodes, bounds, 0xca95);
+    let mut answered = 0;
+    for _ in 0..n {
+        match client
+            .query_path(ask(p3(near.next()), p3(near.next())))
+            .await
+        {
+            Ok(_) => answered += 1,
+            Err(e) if e.code() == Code::NotFound => {}
+            Err(e) => panic!("QueryPath: {e:?}"),
+        }
+    }
+    answered
+}
+
+async fn node_count(client: &mut Client) -> u64 {
+    client
+        .get_stats(GetStatsRequest {})
+        .await
+        .expect("GetStats")
+        .into_inner()
+        .node_count
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_node_cap_holds_and_graph_pages_hold_the_whole_graph_once() {
+    bounded(
+        "a_node_cap_holds_and_graph_pages_hold_the_whole_graph_once",
+        async {
+            let dir = tempfile::tempdir().expect("a temp dir");
+            let scenario = table_scenario(dir.path());
+            let ws = Workspace::load(&scenario).expect("the scenario loads");
+            let bounds = (ws.params().bounds_min, ws.params().bounds_max);
+            // Without --max-nodes (default 4 x n_nodes, at least n_nodes + 2000) the endpoints stay.
+            let free = Server::start(&scenario, &dir.path().join("free"), &[]);
+            let mut client = ReachabilityClient::new(free.channel().await);
+            build(&mut client).await;
+            assert!(new_questions(&mut client, bounds, 30).await > 10);
+            let uncapped = node_count(&mut client).await;
+            assert!(
+                uncapped > 150,
+                "uncapped, 30 questions left {uncapped} nodes"
+            );
+            drop(free);
+
+            let capped = Server::start(
+                &scenario,
+                &dir.path().join("capped"),
+                &["--max-nodes", "130"],
+            );
+            let mut client = ReachabilityClient::new(capped.channel().await);
+            build(&mut client).await;
+            assert!(new_questions(&mut client, bounds, 30).await > 10);
+            let stats = client
+                .get_stats(GetStatsRequest {})
+                .await
+                .expect("GetStats")
+                .into_inner();
+            assert!(
+                stats.node_count <= 130,
+                "{} nodes over the cap of 130",
+                stats.node_count
+            );
+            assert!(stats.nodes_evicted > 0, "{stats:?}");
+
+            // Pages of 25 nodes: every node and edge of the whole graph exactly once.
+            let whole = graph(&mut client).await;
+            assert!(whole.next_page_token.is_empty(), "no page size, no pages");
+            let (mut nodes, mut edges, mut removed, mut token, mut pages) =
+                (Vec::new(), Vec::new(), 0, String::new(), 0);
+            loop {
+                let page = client
+                    .get_graph(GetGraphRequest {
+                        page_size: 25,
+                        page_token: token.clone(),
+                        ..GetGraphRequest::default()
+                    })
+                    .await
+                    .expect("a page")
+                    .into_inner();
+                assert!(page.nodes.len() <= 25);
+                nodes.extend(page.nodes.iter().map(|n| n.id));
+                edges.extend(page.edges.iter().map(|e| (e.from_id, e.to_id)));
+                removed += page.removed_edges.len();
+                pages += 1;
+                if page.next_page_token.is_empty() {
+                    break;
+                }
+                token = page.next_page_token;
+            }
+            assert_eq!(pages, whole.nodes.len().div_ceil(25));
+            let want: Vec<u32> = whole.nodes.iter().map(|n| n.id).collect();
+            assert_eq!(nodes, want, "every node once, by id");
+            let mut want_edges: Vec<(u32, u32)> =
+                whole.edges.iter().map(|e| (e.from_id, e.to_id)).collect();
+            want_edges.sort_unstable();
+            edges.sort_unstable();
+            assert_eq!(edges, want_edges, "every edge once");
+            assert_eq!(removed, whole.removed_edges.len());
+
+            // A token the server did not give.
+            let bad = client
+                .get_graph(GetGraphRequest {
+                    page_size: 25,
+                    page_token: "page two please".to_owned(),
+                    ..GetGraphRequest::default()
+                })
+                .await
+                .expect_err("a made-up token");
+            assert_eq!(bad.code(), Code::InvalidArgument, "{bad:?}");
+            assert!(
+                bad.message().contains("next_page_token"),
+                "{}",
+                bad.message()
+            );
+        },
+    )
     .await;
 }

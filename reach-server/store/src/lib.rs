@@ -384,6 +384,45 @@ impl Store for SledStore {
         Ok(())
     }
 
+    fn remove_paths(&self, signature: &str, keys: &[PathKey]) -> Result<usize, StoreError> {
+        // Under the manifest's lock, so that no flush counts records between the lowered bound
+        // and the removals; the bound is lowered durably first, so a crash after any removal
+        // (sled may have flushed it) still opens.
+        let mut state = lock(&self.manifest);
+        let mut present = Vec::with_capacity(keys.len());
+        for k in keys {
+            let key = path_db_key(signature, k);
+            if self
+                .paths
+                .contains_key(&key)
+                .map_err(|e| self.backend("reading a path", e))?
+            {
+                present.push(key);
+            }
+        }
+        let n = present.len() as u64;
+        let after = self.path_total.load(Ordering::Relaxed).saturating_sub(n);
+        if after < state.written.paths {
+            let mut next = state.written.clone();
+            next.paths = after;
+            save_manifest(&self.dir, &next)?;
+            state.written = next;
+        }
+        let mut removed = 0;
+        for key in present {
+            if self
+                .paths
+                .remove(key)
+                .map_err(|e| self.backend("removing a path", e))?
+                .is_some()
+            {
+                let _before = self.path_total.fetch_sub(1, Ordering::Relaxed);
+                removed += 1;
+            }
+        }
+        Ok(removed)
+    }
+
     fn path_count(&self, signature: &str) -> Result<usize, StoreError> {
         let prefix = path_prefix(signature);
         let mut n = 0;
@@ -891,6 +930,33 @@ mod tests {
     fn sled_graphs() {
         let (_dir, store) = tmp_store();
         check_graphs(&store);
+    }
+
+    #[test]
+    fn sled_removal() {
+        let (_dir, store) = tmp_store();
+        check_removal(&store);
+    }
+
+    #[test]
+    fn paths_removed_after_a_flush_still_open_without_a_flush_of_their_own() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("db");
+        let keys: Vec<PathKey> = (0..6)
+            .map(|i| PathKey::new(&p(0.1 * f64::from(i), 0.2, 0.3), &p(0.5, -0.2, 0.9)).0)
+            .collect();
+        {
+            let store = SledStore::open(&db).unwrap();
+            for k in &keys {
+                store.put_path(SIG_A, k, &sample_path(3)).unwrap();
+            }
+            store.flush().unwrap();
+            assert_eq!(store.remove_paths(SIG_A, &keys[..4]).unwrap(), 4);
+            // Dropped without a flush: sled writes the removals on its own when it closes,
+            // as it might have before a crash; the manifest still said six.
+        }
+        let store = SledStore::open(&db).expect("fewer paths after removals are not damage");
+        assert_eq!(store.path_count(SIG_A).unwrap(), 2);
     }
 
     #[test]

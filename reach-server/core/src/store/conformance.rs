@@ -102,3 +102,33 @@ pub fn check_graphs(store: &dyn Store) {
         vec![SIG_A.to_owned(), SIG_B.to_owned()]
     );
 }
+
+/// Removal: only the named keys of the named signature go; absent keys are skipped and not
+/// counted.
+pub fn check_removal(store: &dyn Store) {
+    let keys: Vec<PathKey> = (0..4)
+        .map(|i| PathKey::new(&p(0.1 * f64::from(i), 0.2, 0.3), &p(0.5, -0.2, 0.9)).0)
+        .collect();
+    for k in &keys {
+        store.put_path(SIG_A, k, &sample_path(3)).unwrap();
+        store.put_path(SIG_B, k, &sample_path(2)).unwrap();
+    }
+    let absent = PathKey::new(&p(-1.0, -1.0, 0.5), &p(1.0, 1.0, 0.5)).0;
+    let removed = store
+        .remove_paths(SIG_A, &[keys[1], keys[3], absent])
+        .unwrap();
+    assert_eq!(removed, 2, "the two present keys, not the absent one");
+    assert_eq!(store.path_count(SIG_A).unwrap(), 2);
+    assert_eq!(store.get_path(SIG_A, &keys[1]).unwrap(), None);
+    assert_eq!(
+        store.get_path(SIG_A, &keys[0]).unwrap(),
+        Some(sample_path(3))
+    );
+    assert_eq!(
+        store.path_count(SIG_B).unwrap(),
+        4,
+        "another signature keeps its paths"
+    );
+    assert_eq!(store.remove_paths(SIG_A, &[keys[1]]).unwrap(), 0);
+    store.flush().unwrap();
+}

@@ -239,6 +239,10 @@ pub trait Store: Send + Sync + std::fmt::Debug {
     /// Stores (or replaces) the path under `key` for `signature`; it must run `key.a -> key.b`.
     fn put_path(&self, signature: &str, key: &PathKey, path: &StoredPath)
     -> Result<(), StoreError>;
+    /// Removes the paths stored under `keys` for `signature` (absent ones are skipped) and
+    /// returns how many it removed: the library's eviction under a size cap. A crash part-way
+    /// leaves some of them removed and the others whole, never a store that fails to open.
+    fn remove_paths(&self, signature: &str, keys: &[PathKey]) -> Result<usize, StoreError>;
     /// Number of stored paths for this signature.
     fn path_count(&self, signature: &str) -> Result<usize, StoreError>;
     /// Every stored path of this signature, decoded (a corrupt record is an Err item, not a
@@ -307,6 +311,14 @@ impl Store for MemoryStore {
         let record = encode_path(signature, key, path)?;
         let _previous = lock(&self.paths).insert(path_db_key(signature, key), record);
         Ok(())
+    }
+
+    fn remove_paths(&self, signature: &str, keys: &[PathKey]) -> Result<usize, StoreError> {
+        let mut map = lock(&self.paths);
+        Ok(keys
+            .iter()
+            .filter(|k| map.remove(&path_db_key(signature, k)).is_some())
+            .count())
     }
 
     fn path_count(&self, signature: &str) -> Result<usize, StoreError> {
@@ -487,6 +499,11 @@ mod tests {
     #[test]
     fn memory_graphs() {
         check_graphs(&MemoryStore::new());
+    }
+
+    #[test]
+    fn memory_removal() {
+        check_removal(&MemoryStore::new());
     }
 
     #[test]

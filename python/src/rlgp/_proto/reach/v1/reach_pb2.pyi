@@ -206,10 +206,14 @@ class QueryHeuristicResponse(_message.Message):
     def __init__(self, costs: _Optional[_Iterable[float]] = ..., reasons: _Optional[_Iterable[str]] = ..., from_library: _Optional[_Iterable[bool]] = ..., points_reachable: _Optional[_Iterable[bool]] = ...) -> None: ...
 
 class GetGraphRequest(_message.Message):
-    __slots__ = ("workspace_signature",)
+    __slots__ = ("workspace_signature", "page_size", "page_token")
     WORKSPACE_SIGNATURE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_SIZE_FIELD_NUMBER: _ClassVar[int]
+    PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
     workspace_signature: str
-    def __init__(self, workspace_signature: _Optional[str] = ...) -> None: ...
+    page_size: int
+    page_token: str
+    def __init__(self, workspace_signature: _Optional[str] = ..., page_size: _Optional[int] = ..., page_token: _Optional[str] = ...) -> None: ...
 
 class Node(_message.Message):
     __slots__ = ("id", "position", "q", "ik_cost", "origin")
@@ -248,18 +252,20 @@ class RemovedEdge(_message.Message):
     def __init__(self, from_id: _Optional[int] = ..., to_id: _Optional[int] = ..., reason: _Optional[str] = ...) -> None: ...
 
 class Graph(_message.Message):
-    __slots__ = ("nodes", "edges", "removed_edges", "workspace_signature", "built")
+    __slots__ = ("nodes", "edges", "removed_edges", "workspace_signature", "built", "next_page_token")
     NODES_FIELD_NUMBER: _ClassVar[int]
     EDGES_FIELD_NUMBER: _ClassVar[int]
     REMOVED_EDGES_FIELD_NUMBER: _ClassVar[int]
     WORKSPACE_SIGNATURE_FIELD_NUMBER: _ClassVar[int]
     BUILT_FIELD_NUMBER: _ClassVar[int]
+    NEXT_PAGE_TOKEN_FIELD_NUMBER: _ClassVar[int]
     nodes: _containers.RepeatedCompositeFieldContainer[Node]
     edges: _containers.RepeatedCompositeFieldContainer[Edge]
     removed_edges: _containers.RepeatedCompositeFieldContainer[RemovedEdge]
     workspace_signature: str
     built: bool
-    def __init__(self, nodes: _Optional[_Iterable[_Union[Node, _Mapping]]] = ..., edges: _Optional[_Iterable[_Union[Edge, _Mapping]]] = ..., removed_edges: _Optional[_Iterable[_Union[RemovedEdge, _Mapping]]] = ..., workspace_signature: _Optional[str] = ..., built: _Optional[bool] = ...) -> None: ...
+    next_page_token: str
+    def __init__(self, nodes: _Optional[_Iterable[_Union[Node, _Mapping]]] = ..., edges: _Optional[_Iterable[_Union[Edge, _Mapping]]] = ..., removed_edges: _Optional[_Iterable[_Union[RemovedEdge, _Mapping]]] = ..., workspace_signature: _Optional[str] = ..., built: _Optional[bool] = ..., next_page_token: _Optional[str] = ...) -> None: ...
 
 class GetStatsRequest(_message.Message):
     __slots__ = ()
@@ -278,7 +284,7 @@ class LatencySummary(_message.Message):
     def __init__(self, count: _Optional[int] = ..., p50_us: _Optional[float] = ..., p99_us: _Optional[float] = ..., max_us: _Optional[float] = ...) -> None: ...
 
 class Stats(_message.Message):
-    __slots__ = ("queries", "library_hits", "failures", "edges_checked", "edges_removed", "nodes_enhanced", "nodes_replaced", "nodes_removed", "graph_queries", "build_time_s", "node_count", "edge_count", "library_latency", "graph_latency")
+    __slots__ = ("queries", "library_hits", "failures", "edges_checked", "edges_removed", "nodes_enhanced", "nodes_replaced", "nodes_removed", "graph_queries", "build_time_s", "node_count", "edge_count", "library_latency", "graph_latency", "nodes_evicted", "library_paths_evicted")
     QUERIES_FIELD_NUMBER: _ClassVar[int]
     LIBRARY_HITS_FIELD_NUMBER: _ClassVar[int]
     FAILURES_FIELD_NUMBER: _ClassVar[int]
@@ -293,6 +299,8 @@ class Stats(_message.Message):
     EDGE_COUNT_FIELD_NUMBER: _ClassVar[int]
     LIBRARY_LATENCY_FIELD_NUMBER: _ClassVar[int]
     GRAPH_LATENCY_FIELD_NUMBER: _ClassVar[int]
+    NODES_EVICTED_FIELD_NUMBER: _ClassVar[int]
+    LIBRARY_PATHS_EVICTED_FIELD_NUMBER: _ClassVar[int]
     queries: int
     library_hits: int
     failures: int
@@ -307,4 +315,6 @@ class Stats(_message.Message):
     edge_count: int
     library_latency: LatencySummary
     graph_latency: LatencySummary
-    def __init__(self, queries: _Optional[int] = ..., library_hits: _Optional[int] = ..., failures: _Optional[int] = ..., edges_checked: _Optional[int] = ..., edges_removed: _Optional[int] = ..., nodes_enhanced: _Optional[int] = ..., nodes_replaced: _Optional[int] = ..., nodes_removed: _Optional[int] = ..., graph_queries: _Optional[int] = ..., build_time_s: _Optional[float] = ..., node_count: _Optional[int] = ..., edge_count: _Optional[int] = ..., library_latency: _Optional[_Union[LatencySummary, _Mapping]] = ..., graph_latency: _Optional[_Union[LatencySummary, _Mapping]] = ...) -> None: ...
+    nodes_evicted: int
+    library_paths_evicted: int
+    def __init__(self, queries: _Optional[int] = ..., library_hits: _Optional[int] = ..., failures: _Optional[int] = ..., edges_checked: _Optional[int] = ..., edges_removed: _Optional[int] = ..., nodes_enhanced: _Optional[int] = ..., nodes_replaced: _Optional[int] = ..., nodes_removed: _Optional[int] = ..., graph_queries: _Optional[int] = ..., build_time_s: _Optional[float] = ..., node_count: _Optional[int] = ..., edge_count: _Optional[int] = ..., library_latency: _Optional[_Union[LatencySummary, _Mapping]] = ..., graph_latency: _Optional[_Union[LatencySummary, _Mapping]] = ..., nodes_evicted: _Optional[int] = ..., library_paths_evicted: _Optional[int] = ...) -> None: ...

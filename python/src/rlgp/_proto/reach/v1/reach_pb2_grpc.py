@@ -113,7 +113,8 @@ class ReachabilityServicer:
         raise NotImplementedError('Method not implemented!')
 
     def GetGraph(self, request, context):
-        """A copy of the whole graph: nodes, edges, and the edges removed because they collide.
+        """A copy of the whole graph: nodes, edges, and the edges removed because they collide; in
+        pages when the request gives a page size.
         """
         context.set_code(grpc.StatusCode.UNIMPLEMENTED)
         context.set_details('Method not implemented!')
