@@ -528,20 +528,19 @@ fn tighten(points: &[Vec<f64>], stop: &[bool], comps: &Components, times: &mut [
                 .fold(0.0, f64::max)
         })
         .collect();
-    let zero = vec![0.0; points.first().map_or(0, Vec::len)];
-    let within = |change: &[f64], dt: f64| accel_excess(change, dt, &comps.acceleration) <= 1.0;
-    // Whether the accelerations at point `k` hold under `times`.
+    let acc = &comps.acceleration;
+    // Whether the accelerations at point `k` hold under `times` (as `accel_excess` of the
+    // `component_change` of the velocities either side, computed in place: this runs for
+    // every halving of every segment of every sweep).
     let point_holds = |k: usize, times: &[f64]| -> bool {
-        let vel = |j: usize| -> Vec<f64> { diff[j].iter().map(|x| x / times[j]).collect() };
+        let before = (k > 0).then(|| (&diff[k - 1], times[k - 1]));
+        let after = (k < segs).then(|| (&diff[k], times[k]));
         if stop[k] {
-            let into = k == 0 || within(&component_change(&vel(k - 1), &zero), 0.5 * times[k - 1]);
-            let out = k == segs || within(&component_change(&zero, &vel(k)), 0.5 * times[k]);
+            let into = before.is_none_or(|b| within_accel(Some(b), None, 0.5 * b.1, acc));
+            let out = after.is_none_or(|a| within_accel(None, Some(a), 0.5 * a.1, acc));
             into && out
         } else {
-            within(
-                &component_change(&vel(k - 1), &vel(k)),
-                0.5 * (times[k - 1] + times[k]),
-            )
+            within_accel(before, after, 0.5 * (times[k - 1] + times[k]), acc)
         }
     };
     let holds = |k: usize, times: &[f64]| point_holds(k, times) && point_holds(k + 1, times);
@@ -582,6 +581,35 @@ fn tighten(points: &[Vec<f64>], stop: &[bool], comps: &Components, times: &mut [
             break;
         }
     }
+}
+
+/// Whether the change of velocity from `before` to `after` (each a segment's displacement
+/// and time; `None` is rest) over `dt` keeps every component within its acceleration limit:
+/// `accel_excess(component_change(v_before, v_after), dt) <= 1`, without allocating, and
+/// with the same arithmetic, so the two always agree.
+fn within_accel(
+    before: Option<(&Vec<f64>, f64)>,
+    after: Option<(&Vec<f64>, f64)>,
+    dt: f64,
+    acceleration: &[f64],
+) -> bool {
+    if dt <= 0.0 {
+        return false;
+    }
+    let vel = |side: Option<(&Vec<f64>, f64)>, j: usize| side.map_or(0.0, |(d, t)| d[j] / t);
+    let n = before.or(after).map_or(0, |(d, _)| d.len());
+    if n < 2 {
+        return true;
+    }
+    let base = (vel(after, 0) - vel(before, 0)).hypot(vel(after, 1) - vel(before, 1));
+    // `> 1.0` as `accel_excess`'s fold with `f64::max` (which passes over a NaN) reads it.
+    if base.abs() / dt / acceleration[0] > 1.0 {
+        return false;
+    }
+    (2..n).all(|j| {
+        let change = vel(after, j) - vel(before, j);
+        change.abs() / dt / acceleration[j - 1] <= 1.0 || change.is_nan()
+    })
 }
 
 /// The largest ratio of a component's acceleration `change / dt` to its limit.
