@@ -2,7 +2,8 @@
 //! reverse, restarts that answer from the solution library, a changed world that gets no stale
 //! answer, `kill -9` in the middle of a stream of queries, sixteen concurrent clients, a dense
 //! collision check of the returned paths, bad requests, a node cap that holds (`--max-nodes`)
-//! and GetGraph in pages that hold the whole graph once. Every test is bounded in time and
+//! and GetGraph in pages that hold the whole graph once, 32 clients on the load mix under the
+//! node and library caps. Every test is bounded in time and
 //! its children are killed even when an assertion fails.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
@@ -1293,5 +1294,116 @@ async fn a_node_cap_holds_and_graph_pages_hold_the_whole_graph_once() {
             );
         },
     )
+    .await;
+}
+
+/// 32 clients for a few seconds on the load mix (half library answers, 30 % new questions,
+/// 20 % heuristic requests of 8 new pairs) against caps of 140 nodes and 40 library paths:
+/// no error, and the caps hold when they are read during the load and after it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn thirty_two_clients_under_the_caps() {
+    const CLIENTS: u64 = 32;
+    const LOAD: Duration = Duration::from_secs(6);
+    bounded("thirty_two_clients_under_the_caps", async {
+        let dir = tempfile::tempdir().expect("a temp dir");
+        let scenario = table_scenario(dir.path());
+        let ws = Workspace::load(&scenario).expect("the scenario loads");
+        let bounds = (ws.params().bounds_min, ws.params().bounds_max);
+        let db = dir.path().join("db");
+        let caps = ["--max-nodes", "140", "--max-library-paths", "40"];
+        let server = Server::start_logged(&scenario, &db, &caps, LOG);
+        let channel = server.channel().await;
+        wait_serving(&channel, SERVICE_NAME, Duration::from_secs(30)).await;
+        let mut client = ReachabilityClient::new(channel.clone());
+        let nodes: Vec<[f64; 3]> = graph(&mut client)
+            .await
+            .nodes
+            .iter()
+            .map(|n| arr(n.position))
+            .collect();
+        let until = Instant::now() + LOAD;
+        let mut tasks = Vec::new();
+        for c in 0..CLIENTS {
+            let (addr, nodes) = (server.addr.clone(), nodes.clone());
+            tasks.push(tokio::spawn(async move {
+                let mut client = ReachabilityClient::new(connect(&addr).await);
+                let mut near = NearNodes::new(nodes, bounds, 0x10ad + c);
+                let mut asked: Vec<QueryPathRequest> = Vec::new();
+                let (mut ops, mut errors) = (0_usize, Vec::new());
+                while Instant::now() < until {
+                    let r = near.rng.uniform(0.0, 1.0);
+                    let outcome = if r < 0.5 && !asked.is_empty() {
+                        let q = asked[(near.rng.next_u64() % asked.len() as u64) as usize].clone();
+                        client.query_path(q).await.map(|_| ())
+                    } else if r < 0.8 {
+                        let q = ask(p3(near.next()), p3(near.next()));
+                        asked.push(q.clone());
+                        client.query_path(q).await.map(|_| ())
+                    } else {
+                        let pairs = (0..8)
+                            .map(|_| PointPair {
+                                start: p3(near.next()),
+                                goal: p3(near.next()),
+                            })
+                            .collect();
+                        client
+                            .query_heuristic(QueryHeuristicRequest {
+                                workspace_signature: String::new(),
+                                pairs,
+                            })
+                            .await
+                            .map(|_| ())
+                    };
+                    match outcome {
+                        Ok(()) => {}
+                        Err(e) if e.code() == Code::NotFound => {}
+                        Err(e) => errors.push(format!("{:?}: {}", e.code(), e.message())),
+                    }
+                    ops += 1;
+                }
+                (ops, errors)
+            }));
+        }
+        // Read the counts while the load runs.
+        let mut most = 0;
+        while Instant::now() < until {
+            most = most.max(node_count(&mut client).await);
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        let (mut ops, mut errors) = (0, Vec::new());
+        for t in tasks {
+            let (o, e) = t.await.expect("a client task");
+            ops += o;
+            errors.extend(e);
+        }
+        assert!(
+            errors.is_empty(),
+            "{} errors, first: {:?}",
+            errors.len(),
+            errors.first()
+        );
+        let stats = client
+            .get_stats(GetStatsRequest {})
+            .await
+            .expect("GetStats")
+            .into_inner();
+        most = most.max(stats.node_count);
+        assert!(ops > 100, "only {ops} operations in {LOAD:?}");
+        assert!(most <= 140, "the graph held {most} nodes, cap 140");
+        assert!(
+            stats.nodes_evicted > 0,
+            "the load never reached the node cap: {stats:?}"
+        );
+        assert!(
+            stats.library_paths_evicted > 0,
+            "nor the library's: {stats:?}"
+        );
+        drop(client);
+        drop(channel);
+        drop(server);
+        let store = SledStore::open(&db).expect("the db opens after the load");
+        let paths = store.path_count(ws.signature()).expect("paths counted");
+        assert!(paths <= 40, "{paths} library paths, cap 40");
+    })
     .await;
 }

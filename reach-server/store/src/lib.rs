@@ -32,6 +32,10 @@ use serde::{Deserialize, Serialize};
 /// The longest [`Store::flush`] waits for sled's flush before it reports an error.
 const FLUSH_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
 
+/// Bytes of sled's page cache (its default is 1 GiB, which a long-running server would grow
+/// into as the library grows; the library's records are read by key, so a small cache does).
+const SLED_CACHE_BYTES: u64 = 64 * 1024 * 1024;
+
 /// Interval of sled's own background flush, milliseconds.
 const SLED_FLUSH_EVERY_MS: u64 = 500;
 
@@ -686,6 +690,7 @@ fn open_sled(dir: &Path, existing: bool) -> Result<sled::Db, StoreError> {
         let attempt = sled::Config::new()
             .path(dir)
             .flush_every_ms(Some(SLED_FLUSH_EVERY_MS))
+            .cache_capacity(SLED_CACHE_BYTES)
             .open();
         match attempt {
             Err(e) if is_lock_error(&e) && started.elapsed() < LOCK_WAIT => {

@@ -12,13 +12,14 @@ use std::fmt::Display;
 pub type Target = fn(&[u8]);
 
 /// The targets, by the corpus folder and fuzz target name each uses.
-pub const TARGETS: [(&str, Target); 6] = [
+pub const TARGETS: [(&str, Target); 7] = [
     ("scene", scene),
     ("urdf", urdf),
     ("pddl", pddl),
     ("rai", rai),
     ("graph_params", graph_params),
     ("wire", wire),
+    ("requests", requests),
 ];
 
 /// An error that reaches a user must say what is wrong.
@@ -118,4 +119,78 @@ pub fn wire(data: &[u8]) {
     {
         said(e);
     }
+}
+
+/// The service's request validation: the first byte picks the call (QueryPath,
+/// QueryHeuristic, GetGraph), the rest is decoded as its request message and handed to the
+/// real `ReachService` over an engine whose graph is not built, so that every check runs
+/// (signature, points present, finite and in the box, pair count, page token) and a valid
+/// request ends at "graph not built" without graph work. Whatever the bytes, the answer is a
+/// status a client can act on: never INTERNAL or UNKNOWN, never an empty message.
+pub fn requests(data: &[u8]) {
+    if let Some(Err(status)) = request_answer(data) {
+        assert!(
+            !matches!(status.code(), tonic::Code::Internal | tonic::Code::Unknown),
+            "{status:?}"
+        );
+        said(status.message());
+    }
+}
+
+/// The service's answer to the call `data` encodes (see [`requests`]); `None` for bytes that
+/// are no request (empty), and `Ok` also for bytes that do not decode as the picked message
+/// (the codec refuses those before the service sees them).
+pub fn request_answer(data: &[u8]) -> Option<Result<(), tonic::Status>> {
+    use prost::Message as _;
+    use reach_api::proto::reachability_server::Reachability as _;
+    let (&pick, body) = data.split_first()?;
+    let (service, runtime) = service();
+    let answer: Result<(), tonic::Status> = runtime.block_on(async {
+        match pick % 3 {
+            0 => match reach_api::proto::QueryPathRequest::decode(body) {
+                Ok(r) => service.query_path(tonic::Request::new(r)).await.map(drop),
+                Err(_) => Ok(()),
+            },
+            1 => match reach_api::proto::QueryHeuristicRequest::decode(body) {
+                Ok(r) => service
+                    .query_heuristic(tonic::Request::new(r))
+                    .await
+                    .map(drop),
+                Err(_) => Ok(()),
+            },
+            _ => match reach_api::proto::GetGraphRequest::decode(body) {
+                Ok(r) => service.get_graph(tonic::Request::new(r)).await.map(drop),
+                Err(_) => Ok(()),
+            },
+        }
+    });
+    Some(answer)
+}
+
+/// One service (PR2 beside a table, graph not built) and a runtime, made once per process.
+fn service() -> &'static (reach_server::service::ReachService, tokio::runtime::Runtime) {
+    static SERVICE: std::sync::OnceLock<(
+        reach_server::service::ReachService,
+        tokio::runtime::Runtime,
+    )> = std::sync::OnceLock::new();
+    SERVICE.get_or_init(|| {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .expect("a runtime");
+        let robots = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots");
+        let text = "robot = \"pr2\"\nname = \"fuzz\"\n[[box]]\nname = \"table\"\nkind = \"table\"\n\
+                    size = [0.8, 1.0, 0.1]\nposition = [1.4, 0.0, 0.6]\n";
+        let ws = reach_core::Workspace::from_toml_str(text, &robots, "fuzz.toml")
+            .expect("the fuzz workspace loads");
+        let engine = reach_core::Engine::open(
+            std::sync::Arc::new(ws),
+            std::sync::Arc::new(reach_core::store::MemoryStore::new()),
+        )
+        .expect("an engine");
+        let service = runtime.block_on(reach_server::service::ReachService::new(
+            std::sync::Arc::new(engine),
+        ));
+        (service, runtime)
+    })
 }

@@ -54,4 +54,35 @@ fn accepted_and_refused() {
         toml::from_str(&format!("{params}\nmax_base_step = 1e-300\n")).unwrap();
     let e = bad.validate().unwrap_err();
     assert!(e.contains("max_base_step") && e.contains('['), "{e}");
+    // Requests: a valid one passes every check and ends at "not built"; bad ones are refused
+    // by what is wrong with them.
+    let request = |name: &str| {
+        let data = std::fs::read(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("corpus/requests")
+                .join(name),
+        )
+        .unwrap();
+        rlgp_fuzz_targets::request_answer(&data).unwrap()
+    };
+    let code = |name: &str| {
+        request(name)
+            .err()
+            .map(|s| (s.code(), s.message().to_owned()))
+    };
+    let (c, m) = code("path-valid-not-built").unwrap();
+    assert_eq!(c, tonic::Code::FailedPrecondition, "{m}");
+    assert!(m.contains("not built"), "{m}");
+    let (c, m) = code("path-no-goal").unwrap();
+    assert_eq!(c, tonic::Code::InvalidArgument);
+    assert!(m.contains("goal"), "{m}");
+    let (c, m) = code("heuristic-out-of-box").unwrap();
+    assert!(
+        matches!(c, tonic::Code::InvalidArgument | tonic::Code::OutOfRange),
+        "{c:?} {m}"
+    );
+    assert!(m.contains("pairs[0].goal"), "{m}");
+    let (c, m) = code("graph-bad-token").unwrap();
+    assert_eq!(c, tonic::Code::InvalidArgument, "{m}");
+    assert!(request("graph-first-page").is_ok());
 }
