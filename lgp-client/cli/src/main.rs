@@ -160,8 +160,9 @@ struct BenchArgs {
     /// Modes to run, comma-separated, in this order: `rlgp`, `baseline`.
     #[arg(long, default_value = "rlgp,baseline")]
     modes: String,
-    /// A running reach-server: HOST:PORT as it prints it, or http://HOST:PORT; default: the
-    /// graph in-process.
+    /// A running reach-server: HOST:PORT as it prints it, http://HOST:PORT, or
+    /// https://HOST:PORT (TLS; RLGP_TLS_CA names the CA's PEM file); RLGP_TOKEN is sent as its
+    /// bearer token. Default: the graph in-process.
     #[arg(long)]
     server: Option<String>,
     /// Solution-library directory for the in-process graph (default: in memory).
@@ -186,8 +187,9 @@ struct PlanArgs {
     /// Heuristic: `rlgp` (reachability graph) or `baseline` (straight-line distance).
     #[arg(long, default_value = "rlgp", value_parser = ["rlgp", "baseline"])]
     mode: String,
-    /// A running reach-server: HOST:PORT as it prints it, or http://HOST:PORT; default: the
-    /// graph in-process.
+    /// A running reach-server: HOST:PORT as it prints it, http://HOST:PORT, or
+    /// https://HOST:PORT (TLS; RLGP_TLS_CA names the CA's PEM file); RLGP_TOKEN is sent as its
+    /// bearer token. Default: the graph in-process.
     #[arg(long)]
     server: Option<String>,
     /// Solution-library directory for the in-process graph (default: in memory).

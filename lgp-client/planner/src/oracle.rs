@@ -175,23 +175,120 @@ pub struct Grpc {
     client: ReachabilityClient<tonic::transport::Channel>,
     signature: String,
     timeout: Duration,
+    /// `Bearer <token>`, sent with every call when the server wants a token.
+    authorization: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>,
+}
+
+/// Environment variable with the token `lgp` sends to a reach-server.
+pub const TOKEN_ENV: &str = "RLGP_TOKEN";
+/// Environment variable naming a PEM file of the CA that signed a TLS server's certificate
+/// (without it, `https://` trusts the system's roots).
+pub const TLS_CA_ENV: &str = "RLGP_TLS_CA";
+
+/// How to reach a server beyond its address: TLS trust and a token.
+#[derive(Clone, Default)]
+pub struct ConnectOptions {
+    /// PEM of the CA that signed the server's certificate (`https://` only).
+    pub tls_ca: Option<Vec<u8>>,
+    /// The bearer token to send.
+    pub token: Option<String>,
+}
+
+impl std::fmt::Debug for ConnectOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "ConnectOptions {{ tls_ca: {}, token: {} }}",
+            if self.tls_ca.is_some() {
+                "given"
+            } else {
+                "none"
+            },
+            if self.token.is_some() {
+                "given"
+            } else {
+                "none"
+            }
+        )
+    }
+}
+
+impl ConnectOptions {
+    /// From [`TLS_CA_ENV`] and [`TOKEN_ENV`] (unset or empty: none).
+    ///
+    /// # Errors
+    /// [`OracleError::Service`] when the CA file cannot be read.
+    pub fn from_env() -> Result<ConnectOptions, OracleError> {
+        let var = |name: &str| std::env::var(name).ok().filter(|v| !v.is_empty());
+        let tls_ca = match var(TLS_CA_ENV) {
+            Some(path) => Some(std::fs::read(&path).map_err(|e| {
+                OracleError::Service(format!("cannot read {TLS_CA_ENV}={path}: {e}"))
+            })?),
+            None => None,
+        };
+        Ok(ConnectOptions {
+            tls_ca,
+            token: var(TOKEN_ENV),
+        })
+    }
 }
 
 impl Grpc {
-    /// Connects to `url` (e.g. `http://127.0.0.1:50051`), checks that the server's graph is
-    /// built and, when `expected_signature` is given, that it serves that workspace.
+    /// Connects to `url` (e.g. `127.0.0.1:50051`, `http://...` or `https://...`) with the TLS
+    /// trust and token of the environment ([`ConnectOptions::from_env`]), checks that the
+    /// server's graph is built and, when `expected_signature` is given, that it serves that
+    /// workspace.
     ///
     /// # Errors
     /// [`OracleError::Service`] saying what went wrong and what to do.
     pub fn connect(url: &str, expected_signature: Option<&str>) -> Result<Grpc, OracleError> {
+        Grpc::connect_with(url, expected_signature, &ConnectOptions::from_env()?)
+    }
+
+    /// [`Grpc::connect`] with `options` instead of the environment's.
+    ///
+    /// # Errors
+    /// As [`Grpc::connect`].
+    pub fn connect_with(
+        url: &str,
+        expected_signature: Option<&str>,
+        options: &ConnectOptions,
+    ) -> Result<Grpc, OracleError> {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .map_err(|e| OracleError::Service(format!("cannot start the gRPC runtime: {e}")))?;
         let uri = server_uri(url)?;
-        let endpoint = tonic::transport::Endpoint::from_shared(uri)
+        let tls = uri.starts_with("https://");
+        let mut endpoint = tonic::transport::Endpoint::from_shared(uri)
             .map_err(|e| OracleError::Service(format!("bad server address '{url}': {e}")))?
             .connect_timeout(Duration::from_secs(5));
+        if tls {
+            let mut config = tonic::transport::ClientTlsConfig::new();
+            config = match &options.tls_ca {
+                Some(ca) => config.ca_certificate(tonic::transport::Certificate::from_pem(ca)),
+                None => config.with_enabled_roots(),
+            };
+            endpoint = endpoint
+                .tls_config(config)
+                .map_err(|e| OracleError::Service(format!("TLS settings for '{url}': {e}")))?;
+        } else if options.tls_ca.is_some() {
+            return Err(OracleError::Service(format!(
+                "{TLS_CA_ENV} is set but '{url}' is not https://: write https://HOST:PORT"
+            )));
+        }
+        let authorization = match &options.token {
+            Some(t) => Some(
+                format!("Bearer {t}")
+                    .parse::<tonic::metadata::MetadataValue<_>>()
+                    .map_err(|_| {
+                        OracleError::Service(format!(
+                            "{TOKEN_ENV} holds characters a header cannot carry"
+                        ))
+                    })?,
+            ),
+            None => None,
+        };
         let channel = runtime.block_on(endpoint.connect()).map_err(|e| {
             OracleError::Service(format!(
                 "cannot reach the reach-server at {url}: {e}; is it running (reach-server \
@@ -201,9 +298,15 @@ impl Grpc {
         let mut client = ReachabilityClient::new(channel)
             .max_decoding_message_size(64 << 20)
             .max_encoding_message_size(16 << 20);
+        let mut request = tonic::Request::new(proto::GetWorkspaceRequest {});
+        if let Some(a) = &authorization {
+            request.metadata_mut().insert("authorization", a.clone());
+        }
         let ws = runtime
-            .block_on(client.get_workspace(proto::GetWorkspaceRequest {}))
-            .map_err(|s| OracleError::Service(format!("GetWorkspace: {}", s.message())))?
+            .block_on(client.get_workspace(request))
+            .map_err(|s| {
+                OracleError::Service(format!("GetWorkspace: {:?}: {}", s.code(), s.message()))
+            })?
             .into_inner();
         if let Some(expected) = expected_signature
             && expected != ws.signature
@@ -224,7 +327,18 @@ impl Grpc {
             client,
             signature: ws.signature,
             timeout: Duration::from_secs(60),
+            authorization,
         })
+    }
+
+    /// `message` as a call with this client's timeout and token.
+    fn request<T>(&self, message: T) -> tonic::Request<T> {
+        let mut request = tonic::Request::new(message);
+        request.set_timeout(self.timeout);
+        if let Some(a) = &self.authorization {
+            request.metadata_mut().insert("authorization", a.clone());
+        }
+        request
     }
 }
 
@@ -254,17 +368,16 @@ fn status_error(s: &tonic::Status) -> OracleError {
 }
 
 /// The URI of a reach-server address as users write it: `HOST:PORT` (what the server prints
-/// after `listening on`) or `http://HOST:PORT`.
+/// after `listening on`), `http://HOST:PORT`, or `https://HOST:PORT` for a server with TLS.
 ///
 /// # Errors
-/// An empty address, one with spaces, another scheme, or `https://` (this build speaks plain
-/// HTTP/2 only), each with what to write instead.
+/// An empty address, one with spaces, or another scheme, each with what to write instead.
 pub fn server_uri(address: &str) -> Result<String, OracleError> {
     let a = address.trim();
     let bad = |why: &str| {
         OracleError::Service(format!(
             "bad server address '{address}': {why}; write HOST:PORT as the server prints it \
-             (e.g. 127.0.0.1:50051) or http://HOST:PORT"
+             (e.g. 127.0.0.1:50051), http://HOST:PORT or https://HOST:PORT"
         ))
     };
     if a.is_empty() {
@@ -273,14 +386,11 @@ pub fn server_uri(address: &str) -> Result<String, OracleError> {
     if a.chars().any(char::is_whitespace) {
         return Err(bad("it has a space in it"));
     }
-    if a.starts_with("https://") {
-        return Err(bad("TLS (https://) is not supported by this build"));
-    }
-    if a.starts_with("http://") {
+    if a.starts_with("http://") || a.starts_with("https://") {
         return Ok(a.to_string());
     }
     if a.contains("://") {
-        return Err(bad("the only scheme is http://"));
+        return Err(bad("the schemes are http:// and https:// (TLS)"));
     }
     Ok(format!("http://{a}"))
 }
@@ -291,7 +401,7 @@ impl ReachOracle for Grpc {
     }
 
     fn heuristic(&self, pairs: &[(Point3<f64>, Point3<f64>)]) -> Result<Vec<Reach>, OracleError> {
-        let mut request = tonic::Request::new(proto::QueryHeuristicRequest {
+        let request = self.request(proto::QueryHeuristicRequest {
             workspace_signature: self.signature.clone(),
             pairs: pairs
                 .iter()
@@ -301,7 +411,6 @@ impl ReachOracle for Grpc {
                 })
                 .collect(),
         });
-        request.set_timeout(self.timeout);
         let mut client = self.client.clone();
         let r = self
             .runtime
@@ -364,12 +473,11 @@ impl Grpc {
         let mut whole = proto::Graph::default();
         let mut token = String::new();
         loop {
-            let mut request = tonic::Request::new(proto::GetGraphRequest {
+            let request = self.request(proto::GetGraphRequest {
                 workspace_signature: self.signature.clone(),
                 page_size: GRAPH_PAGE_NODES,
                 page_token: std::mem::take(&mut token),
             });
-            request.set_timeout(self.timeout);
             let mut client = self.client.clone();
             let page = self
                 .runtime
@@ -391,8 +499,7 @@ impl Grpc {
     }
 
     fn path(&self, req: proto::QueryPathRequest) -> Result<Waypoints, OracleError> {
-        let mut request = tonic::Request::new(req);
-        request.set_timeout(self.timeout);
+        let request = self.request(req);
         let mut client = self.client.clone();
         let r = self
             .runtime
@@ -424,10 +531,13 @@ mod tests {
             server_uri(" http://localhost:7 ").unwrap(),
             "http://localhost:7"
         );
+        assert_eq!(
+            server_uri("https://reach.lab:443").unwrap(),
+            "https://reach.lab:443"
+        );
         for (bad, why) in [
             ("", "empty"),
             ("127.0.0.1: 5", "space"),
-            ("https://127.0.0.1:5", "TLS"),
             ("grpc://127.0.0.1:5", "scheme"),
         ] {
             let e = server_uri(bad).unwrap_err().to_string();

@@ -101,3 +101,68 @@ fn in_process_and_grpc_agree() {
     let e = Grpc::connect(&url, None).unwrap_err();
     assert!(e.to_string().contains("cannot reach"), "{e}");
 }
+
+/// A CA and a certificate for `localhost` signed by it, PEM: (ca, cert, key).
+fn test_certificates() -> (String, String, String) {
+    use rcgen::{BasicConstraints, CertificateParams, IsCa, Issuer, KeyPair};
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    let ca_key = KeyPair::generate().unwrap();
+    let ca = ca_params.self_signed(&ca_key).unwrap();
+    let issuer = Issuer::new(ca_params, ca_key);
+    let key = KeyPair::generate().unwrap();
+    let cert = CertificateParams::new(vec!["localhost".to_owned()])
+        .unwrap()
+        .signed_by(&key, &issuer)
+        .unwrap();
+    (ca.pem(), cert.pem(), key.serialize_pem())
+}
+
+#[test]
+fn the_planner_reaches_a_server_over_tls_with_a_token() {
+    use lgp::oracle::ConnectOptions;
+    use reach_server::auth::{Role, Tokens};
+    use reach_server::service::{ServeOptions, TlsIdentity};
+    const TOKEN: &str = "planner-token-0123456789";
+    let (ca, cert, key) = test_certificates();
+    let mut tokens = Tokens::new();
+    tokens.add(Role::Query, TOKEN, "test").unwrap();
+    let options = ServeOptions {
+        tls: Some(TlsIdentity {
+            cert_pem: cert.into_bytes(),
+            key_pem: key.into_bytes(),
+        }),
+        tokens,
+        ..ServeOptions::default()
+    };
+    let served = reach_server::background::Background::start_with(engine(), options).unwrap();
+    assert!(
+        served.url.starts_with("https://localhost:"),
+        "{}",
+        served.url
+    );
+    let with = |token: Option<&str>| ConnectOptions {
+        tls_ca: Some(ca.clone().into_bytes()),
+        token: token.map(str::to_owned),
+    };
+    let remote = Grpc::connect_with(&served.url, None, &with(Some(TOKEN))).unwrap();
+    let pairs = [(Point3::new(1.4, 0.4, 0.8), Point3::new(1.4, -0.4, 0.8))];
+    assert_eq!(remote.heuristic(&pairs).unwrap().len(), 1);
+    // GetGraph needs an admin token: refused, saying so.
+    let e = remote.graph().unwrap_err().to_string();
+    assert!(e.contains("PermissionDenied") && e.contains("admin"), "{e}");
+    // No token, a wrong one: refused at connect, with the code.
+    let e = Grpc::connect_with(&served.url, None, &with(None))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("Unauthenticated"), "{e}");
+    let e = Grpc::connect_with(&served.url, None, &with(Some("wrong-token-0123456789")))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("Unauthenticated"), "{e}");
+    // The CA given for a plaintext address is a mistake, said before connecting.
+    let e = Grpc::connect_with("127.0.0.1:1", None, &with(Some(TOKEN)))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("https://"), "{e}");
+}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import pathlib
 import re
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from types import EllipsisType
@@ -122,7 +124,11 @@ def _latency(m: pb.LatencySummary) -> Latency:
 class ReachClient:
     """A connection to a ``reach-server``.
 
-    ``address`` is ``host:port`` (``http://host:port`` is accepted too). ``timeout`` is the
+    ``address`` is ``host:port`` (``http://host:port`` is accepted too; ``https://host:port``
+    connects with TLS, trusting the CA in the PEM file ``tls_ca`` or, without one, the system's
+    roots). ``token`` is sent as ``authorization: Bearer <token>`` with every call, for a
+    server started with tokens. Both default to the environment: ``RLGP_TLS_CA`` (a PEM file)
+    and ``RLGP_TOKEN``, as ``lgp`` reads them. ``timeout`` is the
     deadline of every call in seconds (``None``: no deadline); each method takes its own
     ``timeout=`` as well. ``signature``, when given, is sent with every request that carries a
     workspace signature, so a server serving another workspace refuses it
@@ -146,19 +152,44 @@ class ReachClient:
         *,
         signature: str | None = None,
         options: list[tuple[str, Any]] | None = None,
+        tls_ca: str | os.PathLike[str] | None = None,
+        token: str | None = None,
     ) -> None:
-        for prefix in ("http://", "grpc://"):
+        secure = address.startswith("https://")
+        for prefix in ("http://", "https://", "grpc://"):
             if address.startswith(prefix):
                 address = address[len(prefix) :]
         self.address = address.rstrip("/")
         self.timeout = timeout
         self.signature = signature
+        if tls_ca is None:
+            tls_ca = os.environ.get("RLGP_TLS_CA") or None
+        if token is None:
+            token = os.environ.get("RLGP_TOKEN") or None
+        if tls_ca is not None and not secure:
+            raise InvalidArgument(
+                "INVALID_ARGUMENT",
+                f"a TLS CA is given but {address!r} is not https://: write https://HOST:PORT",
+            )
+        self._metadata = (("authorization", f"Bearer {token}"),) if token else None
         opts = [
             ("grpc.max_send_message_length", _MAX_SEND),
             ("grpc.max_receive_message_length", _MAX_RECEIVE),
         ]
         opts.extend(options or [])
-        self._channel = grpc.insecure_channel(self.address, options=opts)
+        if secure:
+            roots = None
+            if tls_ca is not None:
+                try:
+                    roots = pathlib.Path(tls_ca).read_bytes()
+                except OSError as e:
+                    raise InvalidArgument(
+                        "INVALID_ARGUMENT", f"cannot read the TLS CA {tls_ca}: {e}"
+                    ) from None
+            creds = grpc.ssl_channel_credentials(root_certificates=roots)
+            self._channel = grpc.secure_channel(self.address, creds, options=opts)
+        else:
+            self._channel = grpc.insecure_channel(self.address, options=opts)
         self._stub = pb_grpc.ReachabilityStub(self._channel)
         self._health = health_pb2_grpc.HealthStub(self._channel)
 
@@ -189,7 +220,7 @@ class ReachClient:
 
     def _call(self, fn: Callable[..., T], request: Any, timeout: Timeout) -> T:
         try:
-            return fn(request, timeout=self._deadline(timeout))
+            return fn(request, timeout=self._deadline(timeout), metadata=self._metadata)
         except grpc.RpcError as e:
             raise from_rpc_error(e) from None
 
@@ -225,7 +256,9 @@ class ReachClient:
         request = pb.BuildGraphRequest(workspace_signature=self._sig(signature))
         last: BuildProgress | None = None
         try:
-            for m in self._stub.BuildGraph(request, timeout=self._deadline(timeout)):
+            for m in self._stub.BuildGraph(
+                request, timeout=self._deadline(timeout), metadata=self._metadata
+            ):
                 last = BuildProgress(
                     validated=int(m.validated),
                     rejected=int(m.rejected),

@@ -14,7 +14,7 @@ const BIND_WAIT: Duration = Duration::from_secs(30);
 /// A running service; see the [module docs](self).
 #[derive(Debug)]
 pub struct Background {
-    /// `http://127.0.0.1:PORT`.
+    /// `http://127.0.0.1:PORT`, or `https://localhost:PORT` with TLS.
     pub url: String,
     /// Sends the shutdown signal.
     stop: Option<tokio::sync::oneshot::Sender<()>>,
@@ -26,6 +26,20 @@ impl Background {
     /// Serves `engine` on 127.0.0.1 on a port the system picks. Errors when the runtime or the
     /// listener cannot be made within 30 s, with the reason.
     pub fn start(engine: Arc<Engine>) -> Result<Background, String> {
+        Background::start_with(engine, crate::service::ServeOptions::default())
+    }
+
+    /// [`Background::start`] with `options` (TLS and tokens among them); with TLS the url is
+    /// `https://localhost:PORT`, the name a test certificate is made for.
+    pub fn start_with(
+        engine: Arc<Engine>,
+        options: crate::service::ServeOptions,
+    ) -> Result<Background, String> {
+        let scheme_host = if options.tls.is_some() {
+            "https://localhost"
+        } else {
+            "http://127.0.0.1"
+        };
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         let (addr_tx, addr_rx) = std::sync::mpsc::channel();
         let thread = std::thread::spawn(move || -> Result<(), String> {
@@ -54,9 +68,13 @@ impl Background {
                     return Err(message);
                 }
             };
-            rt.block_on(crate::service::serve(engine, listener, async move {
-                let _ = stopped.await;
-            }))
+            rt.block_on(async move {
+                let service = crate::service::ReachService::new(engine).await;
+                crate::service::serve_with(service, listener, &options, async move {
+                    let _ = stopped.await;
+                })
+                .await
+            })
             .map_err(|e| e.to_string())
         });
         let addr = match addr_rx.recv_timeout(BIND_WAIT) {
@@ -65,7 +83,7 @@ impl Background {
             Err(_) => return Err("the service did not start within 30 s".to_owned()),
         };
         Ok(Background {
-            url: format!("http://{addr}"),
+            url: format!("{scheme_host}:{}", addr.port()),
             stop: Some(stop),
             thread: Some(thread),
         })

@@ -11,6 +11,7 @@
 //! - [`service`]: the tonic service over an engine, with health, optional reflection and
 //!   connection limits ([`serve`], [`serve_with`]).
 
+pub mod auth;
 pub mod background;
 pub mod connections;
 pub mod echo;

@@ -15,6 +15,7 @@
 //! (naming what is wrong), unless `--recover` moves it aside and keeps what still checks.
 
 use std::io::{IsTerminal as _, Write as _};
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -26,7 +27,8 @@ use reach_core::engine::{Durability, Engine, EngineLimits};
 use reach_core::graph::GraphLimits;
 use reach_core::store::Store;
 use reach_core::workspace::Workspace;
-use reach_server::service::{self, ReachService, ServeOptions};
+use reach_server::auth::Tokens;
+use reach_server::service::{self, ReachService, ServeOptions, TlsIdentity};
 use reach_store::SledStore;
 use tokio::signal::unix::{SignalKind, signal};
 
@@ -100,6 +102,23 @@ struct Cli {
     #[arg(long, value_name = "SECS", default_value_t = 60,
           value_parser = clap::value_parser!(u64).range(0..=86_400))]
     tcp_keepalive: u64,
+    /// Serve TLS with this certificate chain (PEM, the server's certificate first); needs
+    /// `--tls-key`.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The private key (PEM) of `--tls-cert`.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+    /// Bearer tokens, one `ROLE TOKEN` per line (`admin`: everything; `query`: paths,
+    /// heuristics, workspace and stats, not BuildGraph or GetGraph); `#` starts a comment.
+    /// RLGP_ADMIN_TOKEN and RLGP_QUERY_TOKEN add one each. With any token, every call but a
+    /// health check needs one.
+    #[arg(long, value_name = "FILE")]
+    token_file: Option<PathBuf>,
+    /// Allow a non-loopback `--listen` without TLS and tokens (anyone who reaches the port may
+    /// then call the server, in plaintext).
+    #[arg(long)]
+    insecure: bool,
 }
 
 /// `--durability`: [`Durability`] as a flag value.
@@ -121,18 +140,70 @@ impl From<DurabilityArg> for Durability {
 }
 
 impl Cli {
-    /// The connection limits and reflection setting of these flags.
-    fn serve_options(&self) -> ServeOptions {
+    /// The connection limits, reflection, TLS and tokens of these flags (and the token
+    /// variables).
+    ///
+    /// # Errors
+    /// A TLS file that cannot be read, a token file or variable that is not valid.
+    fn serve_options(&self) -> anyhow::Result<ServeOptions> {
         let secs = |s: u64| (s > 0).then(|| Duration::from_secs(s));
-        ServeOptions {
+        let read = |what: &str, path: &PathBuf| {
+            std::fs::read(path).map_err(|e| anyhow!("cannot read {what} {}: {e}", path.display()))
+        };
+        let tls = match (&self.tls_cert, &self.tls_key) {
+            (Some(cert), Some(key)) => Some(TlsIdentity {
+                cert_pem: read("--tls-cert", cert)?,
+                key_pem: read("--tls-key", key)?,
+            }),
+            _ => None,
+        };
+        let mut tokens = Tokens::new();
+        if let Some(file) = &self.token_file {
+            tokens.add_file(file)?;
+        }
+        tokens.add_env()?;
+        Ok(ServeOptions {
             max_connections: self.max_connections as usize,
             max_concurrent_streams: self.max_concurrent_streams,
             http2_keepalive_interval: secs(self.keepalive_interval),
             http2_keepalive_timeout: Duration::from_secs(self.keepalive_timeout),
             tcp_keepalive: secs(self.tcp_keepalive),
             reflection: self.reflection,
-        }
+            tls,
+            tokens,
+        })
     }
+}
+
+/// Refuses to serve a non-loopback address in plaintext or without tokens, unless `insecure`.
+///
+/// # Errors
+/// What is missing and how to allow it.
+fn check_exposure(addr: SocketAddr, options: &ServeOptions, insecure: bool) -> anyhow::Result<()> {
+    if addr.ip().is_loopback() || insecure {
+        return Ok(());
+    }
+    let missing: Vec<&str> = [
+        options
+            .tls
+            .is_none()
+            .then_some("TLS (--tls-cert, --tls-key)"),
+        options
+            .tokens
+            .is_empty()
+            .then_some("tokens (--token-file or RLGP_ADMIN_TOKEN / RLGP_QUERY_TOKEN)"),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    Err(anyhow!(
+        "refusing to serve {addr}, which is not loopback, without {}: give them, listen on \
+         127.0.0.1, or pass --insecure",
+        missing.join(" and ")
+    ))
 }
 
 fn main() -> ExitCode {
@@ -182,6 +253,14 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let _file_size_limit = signal(SignalKind::from_raw(rustix::process::Signal::XFSZ.as_raw()))
         .map_err(|e| anyhow!("cannot watch SIGXFSZ: {e}"))?;
 
+    let mut options = cli.serve_options()?;
+    // Before anything is opened or bound: every address `--listen` names.
+    let targets = tokio::net::lookup_host(&cli.listen)
+        .await
+        .map_err(|e| anyhow!("cannot listen on {}: {e}", cli.listen))?;
+    for target in targets {
+        check_exposure(target, &options, cli.insecure)?;
+    }
     let engine = open_engine(&cli).await?;
     let engine = Arc::new(engine);
 
@@ -197,7 +276,6 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
             .and_then(|()| out.flush())
             .map_err(|e| anyhow!("cannot write to stdout: {e}"))?;
     }
-    let mut options = cli.serve_options();
     let (cap, lowered) = reach_server::connections::fit_to_open_file_limit(
         options.max_connections,
         reach_server::connections::open_file_limit(),
@@ -213,6 +291,8 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         max_concurrent_streams = cli.max_concurrent_streams,
         reflection = cli.reflection,
         durability = ?engine.durability(),
+        tls = options.tls.is_some(),
+        tokens = ?options.tokens,
         "serving"
     );
 

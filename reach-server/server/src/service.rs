@@ -27,6 +27,8 @@ use tokio::sync::{mpsc, watch};
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 use tonic_health::ServingStatus;
+
+use crate::auth::{AuthLayer, Tokens};
 use tonic_health::pb::health_server::HealthServer;
 use tonic_health::server::{HealthReporter, HealthService};
 
@@ -645,6 +647,30 @@ pub struct ServeOptions {
     pub tcp_keepalive: Option<Duration>,
     /// Serve gRPC reflection (v1 and v1alpha); off by default.
     pub reflection: bool,
+    /// TLS: the server's certificate chain and key; `None` serves plaintext (default).
+    pub tls: Option<TlsIdentity>,
+    /// Bearer tokens every call but health must show ([`crate::auth`]); none by default.
+    pub tokens: Tokens,
+}
+
+/// A server certificate chain and its private key, PEM (what `--tls-cert` and `--tls-key`
+/// name). Its `Debug` never shows the key.
+#[derive(Clone, PartialEq, Eq)]
+pub struct TlsIdentity {
+    /// The certificate chain, PEM, the server's own certificate first.
+    pub cert_pem: Vec<u8>,
+    /// The private key, PEM.
+    pub key_pem: Vec<u8>,
+}
+
+impl std::fmt::Debug for TlsIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "TlsIdentity {{ cert_pem: {} bytes, key_pem: .. }}",
+            self.cert_pem.len()
+        )
+    }
 }
 
 impl Default for ServeOptions {
@@ -656,6 +682,8 @@ impl Default for ServeOptions {
             http2_keepalive_timeout: Duration::from_secs(20),
             tcp_keepalive: Some(Duration::from_secs(60)),
             reflection: false,
+            tls: None,
+            tokens: Tokens::new(),
         }
     }
 }
@@ -727,10 +755,17 @@ pub async fn serve_with(
         "serving {SERVICE_NAME} and health{}",
         if options.reflection { " and reflection" } else { "" }
     );
-    let server = tonic::transport::Server::builder()
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &options.tls {
+        let identity = tonic::transport::Identity::from_pem(&tls.cert_pem, &tls.key_pem);
+        builder =
+            builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))?;
+    }
+    let server = builder
         .max_concurrent_streams(options.max_concurrent_streams)
         .http2_keepalive_interval(options.http2_keepalive_interval)
         .http2_keepalive_timeout(Some(options.http2_keepalive_timeout))
+        .layer(AuthLayer::new(options.tokens.clone()))
         .layer(crate::guard::GuardLayer)
         .add_service(service.health_server())
         .add_optional_service(reflection_v1)
