@@ -12,8 +12,6 @@ machine's load falls on both alike). Prints each round's median round trip per s
 ratio of the medians (TLS over plaintext) over all calls. Exit 0, or 1 on bad input.
 """
 import argparse
-import re
-import shlex
 import signal
 import statistics
 import subprocess
@@ -25,6 +23,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import rlgp  # noqa: E402
+from load_mix import start  # noqa: E402  (the same start of a server, beside this file)
 
 TOKEN = "tls-cost-token-0123456789abcdef"
 
@@ -44,18 +43,6 @@ def certificates(folder: Path) -> tuple[Path, Path, Path]:
     ):
         subprocess.run(["openssl", *map(str, args)], check=True, capture_output=True)
     return ca, cert, key
-
-
-def start(binary: str, scenario: str, db: Path, flags: list[str]) -> tuple[subprocess.Popen, str]:
-    cmd = [binary, "--scenario", scenario, "--db", str(db), "--listen", "127.0.0.1:0", *flags]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    assert proc.stdout is not None
-    line = proc.stdout.readline()
-    m = re.match(r"listening on (\S+)", line)
-    if not m:
-        proc.kill()
-        raise SystemExit(f"error: {shlex.join(cmd)} printed {line!r}, not 'listening on ADDR'")
-    return proc, m.group(1)
 
 
 def timed(client: rlgp.ReachClient, pair, calls: int) -> list[float]:
