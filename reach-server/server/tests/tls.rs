@@ -347,3 +347,66 @@ fn bad_tokens_are_refused_naming_where() {
     );
     let _ = server_command; // the harness's command is for servers that stay up
 }
+
+/// `reach-probe` with `args`: exit code and stderr.
+fn probe(args: &[&str]) -> (Option<i32>, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_reach-probe"))
+        .args(args)
+        .env_remove("RLGP_TLS_CA")
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn reach_probe_says_whether_the_server_is_serving() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = scenario(dir.path());
+    let (ca, cert, key) = certificates(dir.path());
+    let (cert, key, ca) = (
+        cert.display().to_string(),
+        key.display().to_string(),
+        ca.display().to_string(),
+    );
+    // Not built: NOT_SERVING, exit 1 with one line naming it.
+    let waiting = Server::start(&scenario, &dir.path().join("a"), &["--no-build"]);
+    let (code, err) = probe(&["--addr", &waiting.addr]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("NOT_SERVING") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+    drop(waiting);
+    // Built, over TLS: SERVING, exit 0 (the build of 60 nodes takes a moment).
+    let tls = Server::start(
+        &scenario,
+        &dir.path().join("b"),
+        &["--tls-cert", &cert, "--tls-key", &key],
+    );
+    let port = tls.addr.rsplit(':').next().unwrap().to_owned();
+    let url = format!("https://localhost:{port}");
+    let mut served = None;
+    for _ in 0..300 {
+        let (code, err) = probe(&["--addr", &url, "--tls-ca", &ca]);
+        if code == Some(0) {
+            served = Some(err);
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(served.is_some(), "the TLS server never probed SERVING");
+    // Without the CA the handshake fails; a closed port cannot be reached.
+    let (code, err) = probe(&["--addr", &url, "--timeout", "2"]);
+    assert_eq!(code, Some(1), "{err}");
+    drop(tls);
+    let (code, err) = probe(&["--addr", &format!("127.0.0.1:{port}"), "--timeout", "2"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("cannot reach") || err.contains("health check"),
+        "{err}"
+    );
+}
