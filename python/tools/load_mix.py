@@ -17,7 +17,9 @@ as an error.
 
 Prints one line per run (operations/s, errors, graph nodes before and after, the server's RSS
 at the end) and, per setting, the median operations/s over its rounds and its ratio to the
-first setting's. Exit 0 when no run had an error, 3 otherwise, 1 on bad input.
+first setting's; with ``--sample-every SECS``, every SECS seconds of a run its operations/s in
+that interval, the graph's nodes and the server's RSS. Exit 0 when no run had an error, 3
+otherwise, 1 on bad input.
 """
 import argparse
 import random
@@ -103,6 +105,22 @@ def one_run(args: argparse.Namespace, flags: list[str], seed: int) -> dict:
             t0 = time.monotonic()
             for t in threads:
                 t.start()
+            # Every --sample-every seconds while the load runs: operations in the interval, the
+            # graph's nodes and the server's RSS.
+            samples: list[tuple[float, float, int, float]] = []
+            if args.sample_every > 0:
+                with ReachClient(addr, timeout=60.0) as probe:
+                    last_t, last_ops = t0, 0
+                    while any(t.is_alive() for t in threads):
+                        time.sleep(min(args.sample_every, max(stop - time.monotonic(), 0.05)))
+                        now, ops = time.monotonic(), sum(counts)
+                        if now - last_t < 0.5 * args.sample_every:
+                            break
+                        samples.append(
+                            ((now - t0), (ops - last_ops) / (now - last_t),
+                             probe.stats().node_count, rss_mib(proc.pid))
+                        )
+                        last_t, last_ops = now, ops
             for t in threads:
                 t.join()
             wall = time.monotonic() - t0
@@ -122,6 +140,7 @@ def one_run(args: argparse.Namespace, flags: list[str], seed: int) -> dict:
         "errors": errors,
         "nodes": (before, after),
         "rss_mib": rss,
+        "samples": samples,
     }
 
 
@@ -134,9 +153,14 @@ def main() -> int:
     p.add_argument("--rounds", type=int, default=1)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--setting", action="append", default=[], metavar='NAME="FLAGS"')
+    p.add_argument("--sample-every", type=float, default=0.0, metavar="SECS",
+                   help="print operations/s, nodes and RSS every SECS seconds of the load")
     args = p.parse_args()
     if not (1 <= args.clients <= 256 and 0 < args.seconds <= 600 and 1 <= args.rounds <= 20):
         print("error: --clients 1-256, --seconds up to 600, --rounds 1-20", file=sys.stderr)
+        return 1
+    if not 0 <= args.sample_every <= args.seconds:
+        print("error: --sample-every 0 (off) up to --seconds", file=sys.stderr)
         return 1
     settings = []
     for s in args.setting or ["default="]:
@@ -156,6 +180,9 @@ def main() -> int:
                 f"nodes {r['nodes'][0]} -> {r['nodes'][1]}, RSS {r['rss_mib']:.1f} MiB",
                 flush=True,
             )
+            for at, rate, nodes_now, rss_now in r["samples"]:
+                print(f"  at {at:5.1f} s: {rate:6.1f} operations/s, {nodes_now} nodes, "
+                      f"RSS {rss_now:.1f} MiB")
             for e in r["errors"][:3]:
                 print(f"  {e}")
     first = statistics.median(r["ops_per_s"] for r in results[settings[0][0]])
