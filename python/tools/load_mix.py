@@ -51,6 +51,16 @@ def start(binary: str, scenario: str, db: str, flags: list[str]) -> tuple[subpro
     return proc, m.group(1)
 
 
+def stop_server(proc: subprocess.Popen) -> None:
+    """SIGTERM, then a kill if the server has not exited within 30 s."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def rss_mib(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -128,12 +138,7 @@ def one_run(args: argparse.Namespace, flags: list[str], seed: int) -> dict:
                 after = c.stats().node_count
             rss = rss_mib(proc.pid)
         finally:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            stop_server(proc)
     return {
         "ops_per_s": sum(counts) / wall,
         "ops": sum(counts),

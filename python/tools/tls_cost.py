@@ -12,7 +12,6 @@ machine's load falls on both alike). Prints each round's median round trip per s
 ratio of the medians (TLS over plaintext) over all calls. Exit 0, or 1 on bad input.
 """
 import argparse
-import signal
 import statistics
 import subprocess
 import sys
@@ -23,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
 import rlgp  # noqa: E402
-from load_mix import start  # noqa: E402  (the same start of a server, beside this file)
+from load_mix import start, stop_server  # noqa: E402  (beside this file)
 
 TOKEN = "tls-cost-token-0123456789abcdef"
 
@@ -113,11 +112,7 @@ def main() -> int:
             )
         finally:
             for proc in (plain, tls):
-                proc.send_signal(signal.SIGTERM)
-                try:
-                    proc.wait(timeout=30)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
+                stop_server(proc)
     return 0
 
 

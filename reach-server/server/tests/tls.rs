@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::Duration;
 
-use common::{Server, p3, server_command};
+use common::{Server, p3};
 use reach_api::proto::reachability_client::ReachabilityClient;
 use reach_api::proto::{GetGraphRequest, GetStatsRequest, GetWorkspaceRequest, QueryPathRequest};
 use tonic::Code;
@@ -345,7 +345,6 @@ fn bad_tokens_are_refused_naming_where() {
         err.contains("RLGP_QUERY_TOKEN") && err.contains("16"),
         "{err}"
     );
-    let _ = server_command; // the harness's command is for servers that stay up
 }
 
 /// `reach-probe` with `args`: exit code and stderr.
