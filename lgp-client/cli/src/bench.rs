@@ -26,12 +26,16 @@ use plotters::coord::ranged1d::SegmentValue;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use reach_core::Workspace;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+
+use std::collections::BTreeSet;
 
 use lgp::oracle::ReachOracle;
 use lgp::plan::{Plan, PlanOptions, plan};
 use lgp::search::Mode;
 use lgp::task::{Task, TaskError};
+
+use crate::shard::Shard;
 
 /// The columns of `runs.csv`, in order (the fields of [`Row`]).
 pub const COLUMNS: [&str; 25] = [
@@ -155,6 +159,22 @@ pub struct BenchConfig {
     pub jobs: usize,
     /// Planner settings (the mode is set per run).
     pub plan: PlanOptions,
+    /// This process's share of the seeds.
+    pub shard: Shard,
+    /// Whether every rlgp run gets an oracle of its own (a graph as built), rather than one
+    /// per thread for the whole mode.
+    pub fresh_graph: bool,
+}
+
+impl BenchConfig {
+    /// The seeds of `mode` this process runs: its shard's, less those in `done`.
+    pub fn todo(&self, mode: Mode, done: &BTreeSet<(String, u64)>) -> Vec<u64> {
+        self.seeds
+            .clone()
+            .filter(|&seed| self.shard.owns(seed - self.seeds.start))
+            .filter(|&seed| !done.contains(&(mode.as_str().to_string(), seed)))
+            .collect()
+    }
 }
 
 /// Checks that `scenario` can be planned at all and returns its workspace (robot + static
@@ -176,8 +196,8 @@ pub fn prepare(scenario: &Path, first_seed: u64) -> Result<Arc<Workspace>, Bench
     }
 }
 
-/// One run: a seed planned in a mode (a row of `runs.csv`).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One run: a seed planned in a mode (a row of `runs.csv`, a line of `runs.jsonl`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     /// Scenario name (the scene's).
     pub scenario: String,
@@ -372,75 +392,117 @@ pub struct Progress {
 /// connection to a server.
 pub type OracleFactory<'a> = dyn Fn() -> Result<Box<dyn ReachOracle + Send>, String> + Sync + 'a;
 
-/// Runs every mode over every seed and returns the rows, by mode (in `config.modes` order) and
-/// then by seed. `oracle` makes one oracle per thread for rlgp runs (baseline runs use none);
-/// `progress` is called after each run, from the thread that ran it.
+/// Runs every mode over this process's seeds (its shard's, less those `done` holds) and returns the new
+/// rows, by mode (in `config.modes` order) and then by seed.
+///
+/// `oracle` makes the oracles of rlgp runs (baseline runs use none): one per thread for the
+/// whole mode, or one per run with [`BenchConfig::fresh_graph`]. `record` is called with each
+/// row as its run finishes (under a lock, one row at a time); `progress` after it, from the
+/// thread that ran it. The first error of either stops the bench once the runs under way end.
 ///
 /// # Errors
-/// [`BenchError::Oracle`] when rlgp is asked without an oracle or one cannot be made.
+/// [`BenchError::Oracle`] when rlgp is asked without an oracle or one cannot be made; what
+/// `record` returned.
 pub fn run(
     config: &BenchConfig,
     name: &str,
     oracle: Option<&OracleFactory<'_>>,
+    done: &[Row],
+    record: &(dyn Fn(&Row) -> Result<(), BenchError> + Sync),
     progress: &(dyn Fn(&Progress) + Sync),
 ) -> Result<Vec<Row>, BenchError> {
-    let total = config.seeds.end - config.seeds.start;
-    let threads = usize::try_from(total)
-        .unwrap_or(usize::MAX)
-        .min(config.jobs.max(1));
+    let share = config.shard.share(config.seeds.end - config.seeds.start);
+    let done_keys: BTreeSet<(String, u64)> =
+        done.iter().map(|r| (r.mode.clone(), r.seed)).collect();
     let mut rows = Vec::new();
     for &mode in &config.modes {
+        let todo = config.todo(mode, &done_keys);
+        let done_ok = done
+            .iter()
+            .filter(|r| r.mode == mode.as_str() && r.success)
+            .count();
+        let threads = todo.len().min(config.jobs.max(1));
+        let make = || -> Result<Option<Box<dyn ReachOracle + Send>>, BenchError> {
+            match (mode, oracle) {
+                (Mode::Baseline, _) => Ok(None),
+                (Mode::Rlgp, Some(make)) => make().map(Some).map_err(BenchError::Oracle),
+                (Mode::Rlgp, None) => Err(BenchError::Oracle(
+                    "rlgp runs need the reachability graph, and none was opened".to_string(),
+                )),
+            }
+        };
         let mut oracles: Vec<Option<Box<dyn ReachOracle + Send>>> = Vec::with_capacity(threads);
         for _ in 0..threads {
-            oracles.push(match (mode, oracle) {
-                (Mode::Baseline, _) => None,
-                (Mode::Rlgp, Some(make)) => Some(make().map_err(BenchError::Oracle)?),
-                (Mode::Rlgp, None) => {
-                    return Err(BenchError::Oracle(
-                        "rlgp runs need the reachability graph, and none was opened".to_string(),
-                    ));
-                }
-            });
+            oracles.push(if config.fresh_graph { None } else { make()? });
         }
         let next = AtomicU64::new(0);
-        let done = AtomicU64::new(0);
-        let ok = AtomicU64::new(0);
-        let results: Mutex<Vec<Row>> = Mutex::new(Vec::new());
+        let finished = AtomicU64::new(share - todo.len() as u64);
+        let ok = AtomicU64::new(done_ok as u64);
+        // Rows of this mode, and the first error (which stops the threads).
+        let results: Mutex<(Vec<Row>, Option<BenchError>)> = Mutex::new((Vec::new(), None));
+        let lock = || {
+            results
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner)
+        };
         std::thread::scope(|s| {
             for own in oracles {
-                let (next, done, ok, results) = (&next, &done, &ok, &results);
+                let (next, finished, ok, todo, make, lock) =
+                    (&next, &finished, &ok, &todo, &make, &lock);
                 s.spawn(move || {
-                    let own: Option<&dyn ReachOracle> = own.as_deref().map(|o| o as _);
                     loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= total {
+                        let i = usize::try_from(next.fetch_add(1, Ordering::Relaxed))
+                            .unwrap_or(usize::MAX);
+                        let Some(&seed) = todo.get(i) else { break };
+                        if lock().1.is_some() {
                             break;
                         }
-                        let seed = config.seeds.start + i;
-                        let row = run_one(&config.scenario, name, mode, seed, own, &config.plan);
+                        let fresh = if config.fresh_graph {
+                            match make() {
+                                Ok(o) => o,
+                                Err(e) => {
+                                    lock().1.get_or_insert(e);
+                                    break;
+                                }
+                            }
+                        } else {
+                            None
+                        };
+                        let oracle: Option<&dyn ReachOracle> = match &fresh {
+                            Some(o) => Some(o.as_ref() as _),
+                            None => own.as_deref().map(|o| o as _),
+                        };
+                        let row = run_one(&config.scenario, name, mode, seed, oracle, &config.plan);
                         let ok_now = if row.success {
                             ok.fetch_add(1, Ordering::Relaxed) + 1
                         } else {
                             ok.load(Ordering::Relaxed)
                         };
-                        let done_now = done.fetch_add(1, Ordering::Relaxed) + 1;
-                        results
-                            .lock()
-                            .unwrap_or_else(std::sync::PoisonError::into_inner)
-                            .push(row);
+                        {
+                            let mut guard = lock();
+                            if let Err(e) = record(&row) {
+                                guard.1.get_or_insert(e);
+                                break;
+                            }
+                            guard.0.push(row);
+                        }
+                        let done_now = finished.fetch_add(1, Ordering::Relaxed) + 1;
                         progress(&Progress {
                             mode,
                             done: done_now,
-                            total,
+                            total: share,
                             ok: ok_now,
                         });
                     }
                 });
             }
         });
-        let mut mode_rows = results
+        let (mut mode_rows, error) = results
             .into_inner()
             .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(e) = error {
+            return Err(e);
+        }
         mode_rows.sort_by_key(|r| r.seed);
         rows.extend(mode_rows);
     }
@@ -775,6 +837,10 @@ pub struct SummaryContext {
     pub seeds: Range<u64>,
     /// Threads per mode.
     pub jobs: usize,
+    /// This folder's share of the seeds ([`Shard::WHOLE`] for a whole or merged bench).
+    pub shard: Shard,
+    /// Whether every rlgp run started from the graph as built.
+    pub fresh_graph: bool,
     /// The command line that regenerates the bench.
     pub command: String,
     /// The folder it ran in.
@@ -801,13 +867,28 @@ pub fn summary_markdown(
             .as_ref()
             .map_or_else(String::new, |c| format!(", {c}"))
     ));
-    out.push_str(&format!(
-        "- runs: {} per mode, seeds {}..={}, jobs {}\n",
-        seeds.end - seeds.start,
-        seeds.start,
-        seeds.end.saturating_sub(1),
-        ctx.jobs
-    ));
+    if ctx.shard == Shard::WHOLE {
+        out.push_str(&format!(
+            "- runs: {} per mode, seeds {}..={}, jobs {}\n",
+            seeds.end - seeds.start,
+            seeds.start,
+            seeds.end.saturating_sub(1),
+            ctx.jobs
+        ));
+    } else {
+        out.push_str(&format!(
+            "- runs: shard {} (every {}th seed from position {}): {} of the {} per mode of \
+             seeds {}..={}, jobs {}\n",
+            ctx.shard,
+            ctx.shard.count,
+            ctx.shard.index,
+            ctx.shard.share(seeds.end - seeds.start),
+            seeds.end - seeds.start,
+            seeds.start,
+            seeds.end.saturating_sub(1),
+            ctx.jobs
+        ));
+    }
     out.push_str(&format!("- reachability graph: {}\n", ctx.reachability));
     out.push_str(&format!(
         "- regenerate (in `{}`): `{}`\n\n",
@@ -818,10 +899,20 @@ pub fn summary_markdown(
         "\nPlanning time is the planner's wall time over all runs of a mode, failed ones \
          included (task generation excluded; a run whose task could not be generated has no \
          time). Path length (the base's xy path) and steps are means over successful runs. \
-         p95 interpolates linearly between closest ranks. The graph is shared by all runs and \
-         repaired as they query it, so later seeds benefit from earlier ones",
+         p95 interpolates linearly between closest ranks.",
     );
-    if ctx.jobs > 1 {
+    if ctx.fresh_graph {
+        out.push_str(
+            " Every rlgp run started from the graph as built, with an empty library: runs do \
+             not depend on each other, so their order, jobs and shards do not change them",
+        );
+    } else {
+        out.push_str(
+            " The graph is shared by all runs and repaired as they query it, so later seeds \
+             benefit from earlier ones",
+        );
+    }
+    if ctx.jobs > 1 && !ctx.fresh_graph {
         out.push_str(
             "; with more than one job, rlgp results can depend on the order in which the \
              threads repaired the shared graph, and times include contention for it and for \
@@ -1369,6 +1460,8 @@ mod tests {
             reachability: "in-process".to_string(),
             seeds: 1..3,
             jobs: 2,
+            shard: Shard::WHOLE,
+            fresh_graph: false,
             command: "lgp bench --scenario scenarios/x.toml --runs 2 --out o".to_string(),
             cwd: "/repo".to_string(),
         };
@@ -1385,7 +1478,24 @@ mod tests {
         assert!(md.contains("nproc 2"));
         assert!(md.contains("`lgp bench --scenario scenarios/x.toml --runs 2 --out o`"));
         assert!(md.contains("order in which the threads repaired"));
+        assert!(md.contains("shared by all runs"));
         assert!(md.contains(&summary_table(&s)));
+        // A shard of a bench whose runs each start from the graph as built.
+        let shard = SummaryContext {
+            shard: Shard { index: 1, count: 2 },
+            fresh_graph: true,
+            ..ctx
+        };
+        let md = summary_markdown(&shard, &s, None);
+        assert!(
+            md.contains("shard 1/2") && md.contains("1 of the 2 per mode"),
+            "{md}"
+        );
+        assert!(md.contains("started from the graph as built"), "{md}");
+        assert!(
+            !md.contains("shared by all runs") && !md.contains("order in which"),
+            "{md}"
+        );
     }
 
     #[test]

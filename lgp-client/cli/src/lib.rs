@@ -4,4 +4,5 @@
 
 pub mod bench;
 pub mod graph_svg;
+pub mod shard;
 pub mod svg;

@@ -147,10 +147,36 @@ struct VerifyArgs {
 }
 
 #[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct BenchArgs {
-    /// Scenario file (as for `lgp plan`).
+    #[command(subcommand)]
+    command: Option<BenchCommand>,
+    #[command(flatten)]
+    run: BenchRunArgs,
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// Put the folders of a sharded bench (`--shard K/N`, every K once) together into the
+    /// folder the one-process bench writes: runs.csv, runs.json, summary.md, bench.svg.
+    Merge(BenchMergeArgs),
+}
+
+#[derive(Debug, Args)]
+struct BenchMergeArgs {
+    /// The shards' output folders, in any order.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output folder of the merged bench (created if missing).
     #[arg(long)]
-    scenario: PathBuf,
+    out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct BenchRunArgs {
+    /// Scenario file (as for `lgp plan`).
+    #[arg(long, required = true)]
+    scenario: Option<PathBuf>,
     /// Runs per mode: seeds first-seed .. first-seed + runs - 1.
     #[arg(long, default_value_t = 100)]
     runs: u64,
@@ -168,13 +194,26 @@ struct BenchArgs {
     /// Solution-library directory for the in-process graph (default: in memory).
     #[arg(long, conflicts_with = "server")]
     db: Option<PathBuf>,
-    /// Threads per mode, sharing the one graph. With more than one, rlgp results can depend on
-    /// the order in which the threads repaired the graph.
+    /// Threads per mode, sharing the one graph. With more than one (and no --fresh-graph),
+    /// rlgp results can depend on the order in which the threads repaired the graph.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
-    /// Output folder (created if missing).
+    /// Start every rlgp run from the graph as built, with an empty library, so that no run
+    /// depends on another: jobs and shards then give the runs of the one-process bench.
+    #[arg(long, conflicts_with_all = ["server", "db"])]
+    fresh_graph: bool,
+    /// Run only shard K of N (0-based, e.g. `$(JOB_COMPLETION_INDEX)/4`): the seeds at
+    /// positions K, K+N, K+2N, ...; `lgp bench merge` puts the N folders together. Without
+    /// --server it needs --fresh-graph (else each shard would repair a graph of its own).
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Continue the bench in --out: run only the seeds it has not finished (runs.jsonl
+    /// holds each run as it finishes).
     #[arg(long)]
-    out: PathBuf,
+    resume: bool,
+    /// Output folder (created if missing).
+    #[arg(long, required = true)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -409,6 +448,13 @@ fn ik(args: &IkArgs) -> anyhow::Result<()> {
 enum ReachSource {
     /// The engine, and what opening it did (e.g. `400 nodes, 3627 edges, built in 35 ms`).
     InProcess(Arc<Engine>, String),
+    /// The graph as built, encoded: each oracle gets an engine of its own over a copy of it
+    /// and an empty library.
+    Fresh {
+        ws: Arc<Workspace>,
+        graph: Vec<u8>,
+        opened: String,
+    },
     Server {
         url: String,
         signature: String,
@@ -420,10 +466,12 @@ enum ReachSource {
 impl ReachSource {
     /// Connects to `server` (checking that it serves `ws`), or opens the in-process engine
     /// over `db` (default: in memory) and builds its graph unless the store already holds it.
+    /// With `fresh`, the graph is built in memory once and every oracle starts from a copy.
     fn open(
         ws: &Arc<Workspace>,
         server: Option<&str>,
         db: Option<&Path>,
+        fresh: bool,
     ) -> anyhow::Result<ReachSource> {
         if let Some(url) = server {
             let grpc = Grpc::connect(url, Some(ws.signature()))?;
@@ -455,6 +503,17 @@ impl ReachSource {
                 report.nodes, report.edges
             )
         };
+        if fresh {
+            let graph = engine
+                .store()
+                .load_graph(ws.signature())?
+                .ok_or_else(|| anyhow::anyhow!("the graph just built was not stored"))?;
+            return Ok(ReachSource::Fresh {
+                ws: Arc::clone(ws),
+                graph,
+                opened,
+            });
+        }
         Ok(ReachSource::InProcess(Arc::new(engine), opened))
     }
 
@@ -462,6 +521,15 @@ impl ReachSource {
     fn oracle(&self) -> Result<Box<dyn ReachOracle + Send>, OracleError> {
         match self {
             ReachSource::InProcess(engine, _) => Ok(Box::new(InProcess::new(Arc::clone(engine)))),
+            ReachSource::Fresh { ws, graph, .. } => {
+                let store = MemoryStore::new();
+                store
+                    .save_graph(ws.signature(), graph)
+                    .map_err(|e| OracleError::Service(e.to_string()))?;
+                let engine = Engine::open(Arc::clone(ws), Arc::new(store))
+                    .map_err(|e| OracleError::Service(e.to_string()))?;
+                Ok(Box::new(InProcess::new(Arc::new(engine))))
+            }
             ReachSource::Server {
                 url,
                 signature,
@@ -652,8 +720,8 @@ fn plan_command(a: &PlanArgs) -> anyhow::Result<()> {
         task.scene.objects.len(),
         task.problem.goal.positive.len()
     );
-    let oracle =
-        ReachSource::open(&task.workspace, a.server.as_deref(), a.db.as_deref())?.oracle()?;
+    let oracle = ReachSource::open(&task.workspace, a.server.as_deref(), a.db.as_deref(), false)?
+        .oracle()?;
     let options = plan_options(a, mode)?;
     let result = plan(&task, Some(oracle.as_ref() as &dyn ReachOracle), &options);
     let json_path = write_plan_files(a, &task, &result, mode)?;
@@ -834,31 +902,88 @@ fn write_invalid_input(a: &PlanArgs, mode: lgp::search::Mode, reason: &str) {
 }
 
 fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
+    match &a.command {
+        Some(BenchCommand::Merge(m)) => bench_merge(m),
+        None => bench_run(&a.run),
+    }
+}
+
+fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
     use std::io::IsTerminal;
 
     use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
     use lgp::plan::PlanOptions;
     use lgp::search::Mode;
     use lgp_tools::bench::{self, BenchConfig, Progress};
+    use lgp_tools::shard::{self, FORMAT, JournalWriter, Manifest, Shard};
 
     // Options first: a typo costs no graph build.
+    let (Some(scenario), Some(out)) = (&a.scenario, &a.out) else {
+        anyhow::bail!("lgp bench needs --scenario and --out");
+    };
     let modes = bench::parse_modes(&a.modes)?;
     let seeds = bench::seeds(a.first_seed, a.runs)?;
     if a.jobs == 0 {
         anyhow::bail!("--jobs must be at least 1 (got 0)");
     }
-    let ws = bench::prepare(&a.scenario, a.first_seed)?;
+    let shard = match &a.shard {
+        Some(text) => Shard::parse(text)?,
+        None => Shard::WHOLE,
+    };
+    if shard != Shard::WHOLE && a.server.is_none() && !a.fresh_graph {
+        anyhow::bail!(
+            "--shard {shard} without --server needs --fresh-graph: each shard would otherwise \
+             repair a graph of its own, and the merged bench would not be the one-process bench"
+        );
+    }
+    let ws = bench::prepare(scenario, a.first_seed)?;
     // The output folder before the runs, so a bad --out does not waste a bench.
-    std::fs::create_dir_all(&a.out)
-        .map_err(|e| anyhow::anyhow!("cannot create the output folder {}: {e}", a.out.display()))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| anyhow::anyhow!("cannot create the output folder {}: {e}", out.display()))?;
     let name = ws.scene().name.clone();
+    let mut manifest = Manifest {
+        format: FORMAT,
+        scenario_file: scenario.display().to_string(),
+        scenario: name.clone(),
+        signature: ws.signature().to_string(),
+        modes: modes.iter().map(|m| m.as_str().to_string()).collect(),
+        first_seed: a.first_seed,
+        runs: a.runs,
+        shard,
+        fresh_graph: a.fresh_graph,
+        jobs: a.jobs,
+        reachability: String::new(),
+    };
+    let resumed = shard::start(out, &manifest, a.resume)?;
+    if resumed.torn {
+        tracing::warn!(
+            "{}: the last run was cut short when the bench stopped; it runs again",
+            out.join(shard::JOURNAL).display()
+        );
+    }
+    let share = shard.share(a.runs);
     progress!(
-        "scenario {name}: {} runs per mode (seeds {}..={}), modes {}, {} job(s)",
-        a.runs,
+        "scenario {name}: {} runs per mode (seeds {}..={}{}), modes {}, {} job(s){}{}",
+        share,
         seeds.start,
         seeds.end - 1,
+        if shard == Shard::WHOLE {
+            String::new()
+        } else {
+            format!(", shard {shard}")
+        },
         a.modes,
-        a.jobs
+        a.jobs,
+        if a.fresh_graph {
+            ", each rlgp run on the graph as built"
+        } else {
+            ""
+        },
+        if resumed.rows.is_empty() {
+            String::new()
+        } else {
+            format!(", {} run(s) already done", resumed.rows.len())
+        }
     );
     // Baseline runs ask the graph nothing: it is opened only for rlgp.
     let source = if modes.contains(&Mode::Rlgp) {
@@ -866,13 +991,17 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
             &ws,
             a.server.as_deref(),
             a.db.as_deref(),
+            a.fresh_graph,
         )?)
     } else {
         None
     };
-    let reachability = match (&source, &a.db) {
+    manifest.reachability = match (&source, &a.db) {
         (None, _) => "not used (baseline only)".to_string(),
         (Some(ReachSource::Server { url, .. }), _) => format!("reach-server at {url}"),
+        (Some(ReachSource::Fresh { opened, .. }), _) => {
+            format!("in-process, each run on a copy of the graph as built ({opened})")
+        }
         (Some(ReachSource::InProcess(_, opened)), Some(db)) => {
             format!("in-process, library in {} ({opened})", db.display())
         }
@@ -880,12 +1009,16 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
             format!("in-process, in memory ({opened})")
         }
     };
+    shard::write_manifest(out, &manifest)?;
+    let journal = Mutex::new(JournalWriter::open(out, resumed.keep)?);
     let config = BenchConfig {
-        scenario: a.scenario.clone(),
+        scenario: scenario.clone(),
         modes: modes.clone(),
         seeds: seeds.clone(),
         jobs: a.jobs,
         plan: PlanOptions::default(),
+        shard,
+        fresh_graph: a.fresh_graph,
     };
 
     let shown = std::io::stderr().is_terminal() && !QUIET.load(Ordering::Relaxed);
@@ -900,8 +1033,8 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
     let bars: Vec<(Mode, ProgressBar)> = modes
         .iter()
         .map(|&m| {
-            let bar = multi.add(ProgressBar::new(a.runs).with_style(style.clone()));
-            bar.set_message(format!("{} 0/{} ok 0", m.as_str(), a.runs));
+            let bar = multi.add(ProgressBar::new(share).with_style(style.clone()));
+            bar.set_message(format!("{} 0/{share} ok 0", m.as_str()));
             (m, bar)
         })
         .collect();
@@ -926,8 +1059,21 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
             None => Err("no reachability graph was opened".to_string()),
         }
     };
+    let record = |row: &bench::Row| {
+        journal
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .append(row)
+    };
     let factory: &bench::OracleFactory<'_> = &make;
-    let rows = bench::run(&config, &name, source.as_ref().map(|_| factory), &progress)?;
+    let new_rows = bench::run(
+        &config,
+        &name,
+        source.as_ref().map(|_| factory),
+        &resumed.rows,
+        &record,
+        &progress,
+    )?;
     for (_, bar) in &bars {
         bar.finish();
     }
@@ -935,16 +1081,52 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
         // Keep the repairs of this bench with its library when there is a --db.
         engine.flush()?;
     }
+    let mut rows = resumed.rows;
+    rows.extend(new_rows);
+    shard::sort_rows(&mut rows, &manifest.modes);
+    write_bench(out, &manifest, &rows)
+}
 
-    let summaries = bench::summarise(&rows, &modes);
+/// `lgp bench merge`: the shards' runs, checked to make one whole bench, written as it would.
+fn bench_merge(a: &BenchMergeArgs) -> anyhow::Result<()> {
+    use lgp_tools::shard::{self, JournalWriter};
+
+    let merged = shard::merge(&a.dirs)?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| anyhow::anyhow!("cannot create the output folder {}: {e}", a.out.display()))?;
+    let mut journal = JournalWriter::open(&a.out, 0)?;
+    for row in &merged.rows {
+        journal.append(row)?;
+    }
+    shard::write_manifest(&a.out, &merged.manifest)?;
+    progress!(
+        "merged {} folder(s): {} runs of {} ({})",
+        a.dirs.len(),
+        merged.rows.len(),
+        merged.manifest.scenario,
+        merged.manifest.modes.join(", ")
+    );
+    write_bench(&a.out, &merged.manifest, &merged.rows)
+}
+
+/// Writes a bench's runs.csv, runs.json, summary.md and bench.svg and prints its table.
+fn write_bench(
+    out: &Path,
+    manifest: &lgp_tools::shard::Manifest,
+    rows: &[lgp_tools::bench::Row],
+) -> anyhow::Result<()> {
+    use lgp_tools::bench;
+
+    let modes = bench::parse_modes(&manifest.modes.join(","))?;
+    let summaries = bench::summarise(rows, &modes);
     let paired = match modes[..] {
-        [mode, against] => bench::paired(&rows, mode, against),
+        [mode, against] => bench::paired(rows, mode, against),
         _ => None,
     };
     let args: Vec<String> = std::env::args().collect();
     let ctx = bench::SummaryContext {
-        scenario_file: a.scenario.display().to_string(),
-        scenario: name,
+        scenario_file: manifest.scenario_file.clone(),
+        scenario: manifest.scenario.clone(),
         date: bench::utc_timestamp(
             std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -953,15 +1135,17 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
         // What `nproc` prints: the processors this process may use.
         nproc: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
         cpu: cpu_model(),
-        reachability,
-        seeds,
-        jobs: a.jobs,
+        reachability: manifest.reachability.clone(),
+        seeds: bench::seeds(manifest.first_seed, manifest.runs)?,
+        jobs: manifest.jobs,
+        shard: manifest.shard,
+        fresh_graph: manifest.fresh_graph,
         command: bench::command_line(&args),
         cwd: std::env::current_dir()
             .map(|d| d.display().to_string())
             .unwrap_or_else(|_| ".".to_string()),
     };
-    let written = bench::write_outputs(&a.out, &rows, &summaries, paired.as_ref(), &ctx)?;
+    let written = bench::write_outputs(out, rows, &summaries, paired.as_ref(), &ctx)?;
     print!("{}", bench::summary_table(&summaries));
     println!(
         "planning time over all runs (failed ones included); path length and steps over \
@@ -996,7 +1180,7 @@ fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
             task.name
         );
     }
-    let source = ReachSource::open(&task.workspace, a.server.as_deref(), None)?;
+    let source = ReachSource::open(&task.workspace, a.server.as_deref(), None, false)?;
     let mut tally = QueryTally {
         asked: targets.len(),
         ..QueryTally::default()
@@ -1042,6 +1226,9 @@ fn graph_command(a: &GraphArgs) -> anyhow::Result<()> {
                 );
             }
             (before, grpc.graph()?)
+        }
+        ReachSource::Fresh { .. } => {
+            anyhow::bail!("lgp graph draws one graph repaired by its queries, not fresh copies")
         }
     };
     let diff = GraphDiff::between(&before, &after);
