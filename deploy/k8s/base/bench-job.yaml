@@ -15,8 +15,8 @@ spec:
   completionMode: Indexed
   completions: 4
   parallelism: 4
-  # A failed shard is tried once more. A shard that had finished runs is then refused
-  # ("holds an unfinished bench"): README.md, "A failed shard", continues it with --resume.
+  # A failed shard is tried once more; with --resume the retry runs only the seeds the failed
+  # pod had not finished (runs.jsonl holds each run as it finished).
   backoffLimitPerIndex: 1
   template:
     metadata:
@@ -55,6 +55,7 @@ spec:
             - rlgp,baseline
             - --shard
             - $(JOB_COMPLETION_INDEX)/4
+            - --resume
             - --out
             - /var/lib/lgp/bench/shard-$(JOB_COMPLETION_INDEX)
           env:

@@ -359,8 +359,8 @@ pub struct Resumed {
 
 /// Decides how a bench starts in `dir` given what is there.
 ///
-/// With `resume`, the folder must hold the same bench (its manifest equal to `manifest` but
-/// for how it ran): its finished runs are kept. Without, a folder that holds an unfinished bench
+/// With `resume`, a folder that holds a bench must hold the same one (its manifest equal to
+/// `manifest` but for how it ran): its finished runs are kept; an empty folder starts anew. Without, a folder that holds an unfinished bench
 /// is refused (the finished runs would be lost), and a finished one is overwritten.
 ///
 /// # Errors
@@ -372,14 +372,9 @@ pub fn start(dir: &Path, manifest: &Manifest, resume: bool) -> Result<Resumed, B
         keep: 0,
         torn: false,
     };
+    // Nothing there yet: `--resume` starts the bench, so that a job retried from scratch and
+    // one retried part-way can run the same command.
     let Some(found) = found else {
-        if resume {
-            return Err(BenchError::Input(format!(
-                "--resume: {} holds no bench ({MANIFEST} is missing); run without --resume to \
-                 start one",
-                dir.display()
-            )));
-        }
         return Ok(fresh);
     };
     let journal = read_journal(dir)?;
@@ -673,10 +668,9 @@ mod tests {
     fn start_resumes_the_same_bench_and_refuses_to_lose_runs() {
         let dir = tempfile::tempdir().unwrap();
         let m = manifest(Shard { index: 1, count: 2 });
-        // Nothing there: a fresh start; --resume has nothing to resume.
+        // Nothing there: a fresh start, with or without --resume.
         assert!(start(dir.path(), &m, false).unwrap().rows.is_empty());
-        let e = start(dir.path(), &m, true).unwrap_err().to_string();
-        assert!(e.contains("holds no bench"), "{e}");
+        assert!(start(dir.path(), &m, true).unwrap().rows.is_empty());
         // An unfinished shard (one run missing).
         write_shard(dir.path(), &m, Some(("baseline", 4)));
         let resumed = start(dir.path(), &m, true).unwrap();

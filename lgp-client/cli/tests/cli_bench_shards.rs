@@ -244,8 +244,6 @@ fn a_shard_that_would_repair_its_own_graph_is_refused() {
     assert!(err.contains("--fresh-graph"), "{err}");
     let err = one_error_line(&bench(&["--shard", "4/4", "--fresh-graph"], &out));
     assert!(err.contains("0-based"), "{err}");
-    let err = one_error_line(&bench(&["--resume"], &out));
-    assert!(err.contains("holds no bench"), "{err}");
     // --fresh-graph is the in-process graph's: not with a server or a library.
     let o = bench(&["--fresh-graph", "--server", "127.0.0.1:1"], &out);
     assert_eq!(o.status.code(), Some(1), "{o:?}");

@@ -777,6 +777,12 @@ impl Engine {
         }
     }
 
+    /// Paths the library holds for this workspace, when the engine keeps count of them (it
+    /// does under a [`EngineLimits::max_library_paths`] cap); `None` without a cap.
+    pub fn library_paths(&self) -> Option<usize> {
+        self.max_library_paths.map(|_| lock(&self.library).len())
+    }
+
     /// Saves the graph if queries changed it, then makes the store durable.
     ///
     /// # Errors

@@ -163,6 +163,7 @@ pub fn limit_connections(
                 _permit: permit,
             })),
             Err(_) => {
+                crate::metrics::refused("connections");
                 refusals
                     .lock()
                     .unwrap_or_else(std::sync::PoisonError::into_inner)

@@ -110,6 +110,7 @@ where
                             timeout.as_millis()
                         );
                         tracing::info!(method, "request failed: {message}");
+                        crate::metrics::refused("deadline");
                         return Ok(tonic::Status::deadline_exceeded(message).into_http());
                     }
                 },
@@ -129,6 +130,7 @@ fn size_limit_is_resource_exhausted(headers: &mut http::HeaderMap) {
         .get(GRPC_STATUS)
         .is_some_and(|v| v.as_bytes() == out_of_range.as_bytes())
     {
+        crate::metrics::refused("message_size");
         let exhausted = (tonic::Code::ResourceExhausted as i32).to_string();
         if let Ok(v) = http::HeaderValue::from_str(&exhausted) {
             headers.insert(GRPC_STATUS, v);

@@ -14,20 +14,24 @@
 //! failures print one `error: ...` line on stderr and exit 1; so does a damaged database
 //! (naming what is wrong), unless `--recover` moves it aside and keeps what still checks.
 
+use std::collections::BTreeMap;
+use std::ffi::OsString;
 use std::io::{IsTerminal as _, Write as _};
-use std::net::SocketAddr;
+use std::net::{SocketAddr, ToSocketAddrs as _};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::anyhow;
-use clap::Parser;
+use clap::parser::ValueSource;
+use clap::{CommandFactory as _, FromArgMatches as _, Parser};
 use reach_core::engine::{Durability, Engine, EngineLimits};
 use reach_core::graph::GraphLimits;
 use reach_core::store::Store;
 use reach_core::workspace::Workspace;
 use reach_server::auth::Tokens;
+use reach_server::config::{self, FileArgs, Source};
 use reach_server::service::{self, ReachService, ServeOptions, TlsIdentity};
 use reach_store::SledStore;
 use tokio::signal::unix::{SignalKind, signal};
@@ -40,89 +44,139 @@ const EXIT_GRACE: Duration = Duration::from_millis(500);
 
 /// The R-LGP reachability server: a lazily repaired reachability graph and solution library of
 /// one workspace (robot + static world), served over gRPC.
-#[derive(Debug, Parser)]
+///
+/// Every setting is a flag, an `RLGP_*` environment variable (shown with each flag below) and
+/// a key of the `--config` file (the flag's name with `_`), in falling order of precedence.
+#[derive(Debug, Parser, serde::Serialize)]
 #[command(name = "reach-server", version)]
 struct Cli {
-    /// Scenario file (TOML): robot, static world and `[graph]` parameters.
-    #[arg(long, value_name = "FILE")]
-    scenario: PathBuf,
+    /// A settings file (TOML): keys are the flags' names with `_`, e.g. `listen =
+    /// "0.0.0.0:50051"`, `max_library_paths = 20000`, `reflection = true`; paths in it are
+    /// relative to the working directory, as flags' are. Variables and flags override it.
+    #[arg(long, env = "RLGP_CONFIG", value_name = "FILE")]
+    #[serde(skip)]
+    config: Option<PathBuf>,
+    /// Check the settings (the scenario loads, TLS files and tokens read, the address is
+    /// allowed), print them as a config file with where each came from, and exit.
+    #[arg(long)]
+    #[serde(skip)]
+    print_config: bool,
+    /// Scenario file (TOML): robot, static world and `[graph]` parameters (required).
+    #[arg(long, env = "RLGP_SCENARIO", value_name = "FILE")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    scenario: Option<PathBuf>,
     /// Database directory of the solution library and the stored graph (created if missing).
-    #[arg(long, value_name = "DIR", default_value = "./reach-db")]
+    #[arg(
+        long,
+        env = "RLGP_DB",
+        value_name = "DIR",
+        default_value = "./reach-db"
+    )]
     db: PathBuf,
     /// Address to listen on (port 0 picks a free port; the bound address is printed).
-    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:50051")]
+    #[arg(
+        long,
+        env = "RLGP_LISTEN",
+        value_name = "ADDR",
+        default_value = "127.0.0.1:50051"
+    )]
     listen: String,
     /// If the database is damaged (a record that does not check, records or the graph lost, a
     /// missing part), move it aside to `<db>.damaged-<unix seconds>`, keep every record that
     /// still checks in a new one, say how many, and start. Without it a damaged database is
     /// refused (exit 1).
-    #[arg(long)]
+    #[arg(long, env = "RLGP_RECOVER")]
     recover: bool,
     /// When an answer counts as stored. `acknowledged`: a call returns only once its answer is
     /// on disk (answers written meanwhile share one flush), so a crash loses no answer a client
     /// has heard. `periodic`: answers are flushed every second in the background; a crash may
     /// lose those of the last second, already returned.
-    #[arg(long, value_enum, value_name = "MODE", default_value_t = DurabilityArg::Acknowledged)]
+    #[arg(long, env = "RLGP_DURABILITY", value_enum, value_name = "MODE", default_value_t = DurabilityArg::Acknowledged)]
     durability: DurabilityArg,
     /// Most nodes the graph keeps. Query endpoints (and the enhancement samples that joined
     /// them) stay while they fit and leave least recently used first beyond it; the build's
     /// nodes always stay. Default: 4 times `[graph] n_nodes`, at least `n_nodes` + 2000.
-    #[arg(long, value_name = "N",
+    #[arg(long, env = "RLGP_MAX_NODES", value_name = "N",
           value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    #[serde(skip_serializing_if = "Option::is_none")]
     max_nodes: Option<u64>,
     /// Most paths the solution library keeps for this workspace; beyond it the least recently
     /// answered tenth is removed (and answered from the graph again when asked).
-    #[arg(long, value_name = "N", default_value_t = 20_000,
+    #[arg(long, env = "RLGP_MAX_LIBRARY_PATHS", value_name = "N", default_value_t = 20_000,
           value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
     max_library_paths: u64,
     /// Do not build the graph at start (clients call BuildGraph).
-    #[arg(long)]
+    #[arg(long, env = "RLGP_NO_BUILD")]
     no_build: bool,
     /// Serve gRPC reflection (v1 and v1alpha), for tools such as grpcurl; off unless given.
-    #[arg(long)]
+    #[arg(long, env = "RLGP_REFLECTION")]
     reflection: bool,
     /// Most connections open at once; one beyond it is closed as soon as it is accepted, with a
     /// WARN line naming the limit and the peer.
-    #[arg(long, value_name = "N", default_value_t = 256,
+    #[arg(long, env = "RLGP_MAX_CONNECTIONS", value_name = "N", default_value_t = 256,
           value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     max_connections: u32,
     /// Most concurrent calls (HTTP/2 streams) per connection; a client queues calls beyond it.
-    #[arg(long, value_name = "N", default_value_t = 64,
+    #[arg(long, env = "RLGP_MAX_CONCURRENT_STREAMS", value_name = "N", default_value_t = 64,
           value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
     max_concurrent_streams: u32,
     /// Seconds between HTTP/2 keepalive pings on each connection (0: no pings).
-    #[arg(long, value_name = "SECS", default_value_t = 60,
+    #[arg(long, env = "RLGP_KEEPALIVE_INTERVAL", value_name = "SECS", default_value_t = 60,
           value_parser = clap::value_parser!(u64).range(0..=86_400))]
     keepalive_interval: u64,
     /// Seconds a keepalive ping may go unanswered before the connection is closed.
-    #[arg(long, value_name = "SECS", default_value_t = 20,
+    #[arg(long, env = "RLGP_KEEPALIVE_TIMEOUT", value_name = "SECS", default_value_t = 20,
           value_parser = clap::value_parser!(u64).range(1..=3_600))]
     keepalive_timeout: u64,
     /// Seconds a connection may be idle before TCP keepalive probes it (0: off).
-    #[arg(long, value_name = "SECS", default_value_t = 60,
+    #[arg(long, env = "RLGP_TCP_KEEPALIVE", value_name = "SECS", default_value_t = 60,
           value_parser = clap::value_parser!(u64).range(0..=86_400))]
     tcp_keepalive: u64,
     /// Serve TLS with this certificate chain (PEM, the server's certificate first); needs
     /// `--tls-key`.
-    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    #[arg(long, env = "RLGP_TLS_CERT", value_name = "FILE", requires = "tls_key")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     tls_cert: Option<PathBuf>,
     /// The private key (PEM) of `--tls-cert`.
-    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    #[arg(long, env = "RLGP_TLS_KEY", value_name = "FILE", requires = "tls_cert")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     tls_key: Option<PathBuf>,
     /// Bearer tokens, one `ROLE TOKEN` per line (`admin`: everything; `query`: paths,
     /// heuristics, workspace and stats, not BuildGraph or GetGraph); `#` starts a comment.
     /// RLGP_ADMIN_TOKEN and RLGP_QUERY_TOKEN add one each. With any token, every call but a
     /// health check needs one.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, env = "RLGP_TOKEN_FILE", value_name = "FILE")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     token_file: Option<PathBuf>,
     /// Allow a non-loopback `--listen` without TLS and tokens (anyone who reaches the port may
     /// then call the server, in plaintext).
-    #[arg(long)]
+    #[arg(long, env = "RLGP_INSECURE")]
     insecure: bool,
+    /// Serve Prometheus metrics (text format, plain HTTP) at `http://ADDR/metrics`, on a port of
+    /// their own: call latencies by RPC and answer source, library and graph sizes, repairs,
+    /// calls in flight, refusals by limit. Off unless given. They hold counts, not requests.
+    #[arg(long, env = "RLGP_METRICS_LISTEN", value_name = "ADDR")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    metrics_listen: Option<String>,
+    /// Log lines on stderr as text, or one JSON object per line (for a log collector). The
+    /// level: RUST_LOG (default `info`).
+    #[arg(long, env = "RLGP_LOG_FORMAT", value_enum, value_name = "FORMAT", default_value_t = LogFormat::Text)]
+    log_format: LogFormat,
+}
+
+/// `--log-format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+enum LogFormat {
+    /// Human-readable lines (colour only on a terminal).
+    Text,
+    /// One JSON object per line.
+    Json,
 }
 
 /// `--durability`: [`Durability`] as a flag value.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 enum DurabilityArg {
     /// OK means on disk.
     Acknowledged,
@@ -206,15 +260,97 @@ fn check_exposure(addr: SocketAddr, options: &ServeOptions, insecure: bool) -> a
     ))
 }
 
+/// Why the settings cannot be used: a command-line error (clap prints it, with usage) or
+/// anything else (one line).
+enum SettingsError {
+    Usage(clap::Error),
+    Other(anyhow::Error),
+}
+
+impl From<anyhow::Error> for SettingsError {
+    fn from(e: anyhow::Error) -> SettingsError {
+        SettingsError::Other(e)
+    }
+}
+
+/// The settings: the config file's (when `--config` or RLGP_CONFIG names one) under the
+/// environment's under the flags; with where each came from.
+fn settings() -> Result<(Cli, BTreeMap<String, Source>), SettingsError> {
+    let raw: Vec<OsString> = std::env::args_os().collect();
+    // A later flag overrides an earlier one: the file's words go first.
+    let command = Cli::command().args_override_self(true);
+    let given = command
+        .clone()
+        .try_get_matches_from(&raw)
+        .map_err(SettingsError::Usage)?;
+    let config = given.get_one::<PathBuf>("config").cloned();
+    let (matches, file) = match &config {
+        None => (given.clone(), FileArgs::default()),
+        Some(path) => {
+            let file = config::file_args(path, &command, &|var| std::env::var_os(var))
+                .map_err(anyhow::Error::from)?;
+            let mut words: Vec<OsString> = raw.first().cloned().into_iter().collect();
+            words.extend(file.words.iter().cloned());
+            words.extend(raw.iter().skip(1).cloned());
+            // What the flags alone passed, the file's words made fail: name the file.
+            let matches = command.clone().try_get_matches_from(words).map_err(|e| {
+                let text = e.to_string();
+                let first = text.lines().next().unwrap_or_default();
+                anyhow!(
+                    "config file {}: {}",
+                    path.display(),
+                    first.trim_start_matches("error: ")
+                )
+            })?;
+            (matches, file)
+        }
+    };
+    let cli = Cli::from_arg_matches(&matches).map_err(SettingsError::Usage)?;
+    let mut sources = BTreeMap::new();
+    for arg in command.get_arguments() {
+        let id = arg.get_id().as_str();
+        let source = match given.value_source(id) {
+            Some(ValueSource::CommandLine) => Source::Flag,
+            Some(ValueSource::EnvVariable) => Source::Env(
+                arg.get_env()
+                    .map(|v| v.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
+            ),
+            _ if file.keys.contains(id) => Source::File,
+            _ => Source::Default,
+        };
+        sources.insert(id.to_string(), source);
+    }
+    Ok((cli, sources))
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let (cli, sources) = match settings() {
+        Ok(s) => s,
+        Err(SettingsError::Usage(e)) => e.exit(),
+        Err(SettingsError::Other(e)) => {
+            let _ = writeln!(std::io::stderr(), "error: {}", one_line(&e));
+            return ExitCode::FAILURE;
+        }
+    };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    tracing_subscriber::fmt()
+    let logs = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::stderr().is_terminal())
-        .init();
+        .with_writer(std::io::stderr);
+    match cli.log_format {
+        LogFormat::Text => logs.with_ansi(std::io::stderr().is_terminal()).init(),
+        LogFormat::Json => logs.json().with_current_span(false).init(),
+    }
+    if cli.print_config {
+        return match print_config(&cli, &sources) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                let _ = writeln!(std::io::stderr(), "error: {}", one_line(&e));
+                ExitCode::FAILURE
+            }
+        };
+    }
     let runtime = match tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
@@ -241,6 +377,73 @@ fn main() -> ExitCode {
     }
 }
 
+/// What every start checks before it opens anything: the scenario is named, the addresses
+/// resolve and may be served as configured, TLS files and tokens read.
+struct Checked {
+    scenario: PathBuf,
+    options: ServeOptions,
+    metrics: Option<SocketAddr>,
+}
+
+fn check(cli: &Cli) -> anyhow::Result<Checked> {
+    let scenario = cli.scenario.clone().ok_or_else(|| {
+        anyhow!("no scenario: give --scenario FILE, RLGP_SCENARIO or `scenario` in the config file")
+    })?;
+    let options = cli.serve_options()?;
+    let targets = cli
+        .listen
+        .to_socket_addrs()
+        .map_err(|e| anyhow!("cannot listen on {}: {e}", cli.listen))?;
+    for target in targets {
+        check_exposure(target, &options, cli.insecure)?;
+    }
+    let metrics = match &cli.metrics_listen {
+        None => None,
+        Some(text) => Some(
+            text.to_socket_addrs()
+                .map_err(|e| anyhow!("--metrics-listen {text}: {e}"))?
+                .next()
+                .ok_or_else(|| anyhow!("--metrics-listen {text}: names no address"))?,
+        ),
+    };
+    Ok(Checked {
+        scenario,
+        options,
+        metrics,
+    })
+}
+
+/// `--print-config`: the checks of a start and the workspace loaded, then the settings.
+fn print_config(cli: &Cli, sources: &BTreeMap<String, Source>) -> anyhow::Result<()> {
+    let checked = check(cli)?;
+    let ws = Workspace::load(&checked.scenario)?;
+    let values = toml::Table::try_from(cli)
+        .map_err(|e| anyhow!("cannot write the settings as TOML: {e}"))?;
+    let text = config::render(&Cli::command(), &values, &|id| {
+        sources.get(id).cloned().unwrap_or(Source::Default)
+    });
+    let mut out = std::io::stdout().lock();
+    write!(out, "{text}")
+        .and_then(|()| {
+            writeln!(
+                out,
+                "# workspace {} (robot {}), signature {}",
+                ws.scene().name,
+                ws.model().name(),
+                ws.signature()
+            )
+        })
+        .and_then(|()| out.flush())
+        .or_else(|e| {
+            // `reach-server --print-config | head` is not an error.
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                Ok(())
+            } else {
+                Err(anyhow!("cannot write to stdout: {e}"))
+            }
+        })
+}
+
 async fn run(cli: Cli) -> anyhow::Result<()> {
     // Signals first, so that one arriving right after "listening on" is not lost.
     let mut sigterm =
@@ -253,15 +456,13 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
     let _file_size_limit = signal(SignalKind::from_raw(rustix::process::Signal::XFSZ.as_raw()))
         .map_err(|e| anyhow!("cannot watch SIGXFSZ: {e}"))?;
 
-    let mut options = cli.serve_options()?;
-    // Before anything is opened or bound: every address `--listen` names.
-    let targets = tokio::net::lookup_host(&cli.listen)
-        .await
-        .map_err(|e| anyhow!("cannot listen on {}: {e}", cli.listen))?;
-    for target in targets {
-        check_exposure(target, &options, cli.insecure)?;
-    }
-    let engine = open_engine(&cli).await?;
+    // Before anything is opened or bound.
+    let Checked {
+        scenario,
+        mut options,
+        metrics,
+    } = check(&cli)?;
+    let engine = open_engine(&cli, scenario).await?;
     let engine = Arc::new(engine);
 
     let listener = tokio::net::TcpListener::bind(&cli.listen)
@@ -284,6 +485,34 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         tracing::warn!("{why}");
     }
     options.max_connections = cap;
+    // Metrics on their own port, stopped with the server.
+    let (metrics_stop, metrics_stopped) = tokio::sync::watch::channel(false);
+    let metrics_task = match metrics {
+        None => None,
+        Some(at) => {
+            let handle = reach_server::metrics::install()?;
+            let metrics_listener = tokio::net::TcpListener::bind(at)
+                .await
+                .map_err(|e| anyhow!("cannot listen on --metrics-listen {at}: {e}"))?;
+            let bound = metrics_listener
+                .local_addr()
+                .map_err(|e| anyhow!("cannot read the metrics address: {e}"))?;
+            {
+                let mut out = std::io::stdout().lock();
+                writeln!(out, "metrics on http://{bound}/metrics")
+                    .and_then(|()| out.flush())
+                    .map_err(|e| anyhow!("cannot write to stdout: {e}"))?;
+            }
+            let mut stopped = metrics_stopped;
+            Some(tokio::spawn(reach_server::metrics::serve_metrics(
+                metrics_listener,
+                handle,
+                async move {
+                    let _ = stopped.wait_for(|s| *s).await;
+                },
+            )))
+        }
+    };
     tracing::info!(
         %addr,
         db = %cli.db.display(),
@@ -309,12 +538,21 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
         service::serve_with(svc_for_server, listener, &options, shutdown).await
     });
 
-    let flusher = spawn_flusher(Arc::clone(&engine), svc.clone(), cli.db.clone());
+    let flusher = spawn_flusher(
+        Arc::clone(&engine),
+        svc.clone(),
+        cli.db.clone(),
+        metrics_task.is_some(),
+    );
 
     start_graph(&svc, &engine, cli.no_build).await?;
 
     let served = server.await;
     flusher.abort();
+    let _ = metrics_stop.send(true);
+    if let Some(task) = metrics_task {
+        let _ = task.await;
+    }
     let flushed = {
         let engine = Arc::clone(&engine);
         tokio::task::spawn_blocking(move || engine.flush()).await
@@ -331,8 +569,7 @@ async fn run(cli: Cli) -> anyhow::Result<()> {
 
 /// Loads the workspace and opens the store (recovering it with `--recover`), off the async
 /// threads.
-async fn open_engine(cli: &Cli) -> anyhow::Result<Engine> {
-    let scenario = cli.scenario.clone();
+async fn open_engine(cli: &Cli, scenario: PathBuf) -> anyhow::Result<Engine> {
     let db = cli.db.clone();
     let recover = cli.recover;
     let durability = Durability::from(cli.durability);
@@ -388,11 +625,13 @@ fn server_limits(n_nodes: usize, max_nodes: Option<u64>, max_library_paths: u64)
     }
 }
 
-/// Flushes the solution library every [`FLUSH_EVERY`] until aborted.
+/// Flushes the solution library every [`FLUSH_EVERY`] until aborted; with `metrics`, copies
+/// the engine's counters into them at the same beat.
 fn spawn_flusher(
     engine: Arc<Engine>,
     svc: ReachService,
     db: PathBuf,
+    metrics: bool,
 ) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
         let mut tick = tokio::time::interval(FLUSH_EVERY);
@@ -403,15 +642,15 @@ fn spawn_flusher(
         let mut failing = false;
         loop {
             tick.tick().await;
-            let (engine, db) = (Arc::clone(&engine), db.clone());
+            let (flushing, db) = (Arc::clone(&engine), db.clone());
             let reopen = failing;
             let flushed = tokio::task::spawn_blocking(move || {
                 if reopen {
-                    engine.reopen_store(|| {
+                    flushing.reopen_store(|| {
                         SledStore::open(&db).map(|s| Arc::new(s) as Arc<dyn Store>)
                     })?;
                 }
-                engine.flush()
+                flushing.flush()
             })
             .await;
             match flushed {
@@ -432,6 +671,13 @@ fn spawn_flusher(
                     );
                 }
                 Err(e) => tracing::error!("flush task failed: {e}"),
+            }
+            if metrics {
+                reach_server::metrics::record_engine(
+                    &engine.stats(),
+                    engine.library_paths(),
+                    svc.is_ready() && !failing,
+                );
             }
         }
     })

@@ -363,6 +363,7 @@ impl ReachService {
                 "deadline exceeded before the query started",
             ));
         }
+        let started = Instant::now();
         let anchor = |c: Option<proto::Configuration>| c.map(|c| c.q).filter(|q| !q.is_empty());
         let start_q = anchor(req.start_configuration);
         let goal_q = anchor(req.goal_configuration);
@@ -380,6 +381,7 @@ impl ReachService {
             })
             .await?
             .map_err(|e| engine_status(&e))?;
+            crate::metrics::query_path_answered("graph", started);
             return Ok(result.into());
         }
         // A library hit is a few microseconds: answer it here. A miss needs the graph (IK and
@@ -389,6 +391,7 @@ impl ReachService {
             .lookup(&start, &goal)
             .map_err(|e| engine_status(&e))?
         {
+            crate::metrics::query_path_answered("library", started);
             return Ok(hit.into());
         }
         let engine = Arc::clone(&self.engine);
@@ -398,6 +401,7 @@ impl ReachService {
         })
         .await?
         .map_err(|e| engine_status(&e))?;
+        crate::metrics::query_path_answered("graph", started);
         Ok(result.into())
     }
 
@@ -765,6 +769,7 @@ pub async fn serve_with(
         .max_concurrent_streams(options.max_concurrent_streams)
         .http2_keepalive_interval(options.http2_keepalive_interval)
         .http2_keepalive_timeout(Some(options.http2_keepalive_timeout))
+        .layer(crate::metrics::MetricsLayer)
         .layer(AuthLayer::new(options.tokens.clone()))
         .layer(crate::guard::GuardLayer)
         .add_service(service.health_server())

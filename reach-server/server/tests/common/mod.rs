@@ -44,6 +44,8 @@ pub(crate) struct Server {
     child: Child,
     /// The bound address, `127.0.0.1:PORT`.
     pub(crate) addr: String,
+    /// The child's further stdout lines.
+    lines: mpsc::Receiver<String>,
 }
 
 impl Server {
@@ -102,8 +104,10 @@ impl Server {
         let mut server = Server {
             child,
             addr: String::new(),
+            lines: rx,
         };
-        let line = rx
+        let line = server
+            .lines
             .recv_timeout(CHILD_TIMEOUT)
             .expect("the server prints its address in time");
         let addr = line
@@ -112,6 +116,26 @@ impl Server {
         assert!(addr.starts_with("127.0.0.1:"), "{addr}");
         server.addr = addr.to_string();
         server
+    }
+
+    /// The child's next stdout line after `listening on` (bounded wait).
+    pub(crate) fn next_line(&self) -> String {
+        self.lines
+            .recv_timeout(CHILD_TIMEOUT)
+            .expect("the server prints its next line in time")
+    }
+
+    /// The stdout lines the child printed after those read, once it has exited (bounded wait
+    /// for its stdout to close).
+    pub(crate) fn rest(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        loop {
+            match self.lines.recv_timeout(CHILD_TIMEOUT) {
+                Ok(line) => out.push(line),
+                Err(mpsc::RecvTimeoutError::Disconnected) => return out,
+                Err(mpsc::RecvTimeoutError::Timeout) => panic!("stdout stayed open"),
+            }
+        }
     }
 
     /// The child's process id.
