@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{lgp, root};
+use common::{lgp, read_csv, root};
 use std::path::Path;
 use std::process::Output;
 
@@ -31,29 +31,6 @@ const REQUIRED: [&str; 20] = [
     "failure_level",
     "failure_reason",
 ];
-
-/// The rows of runs.csv as maps from column to value.
-fn read_csv(path: &Path) -> (Vec<String>, Vec<std::collections::HashMap<String, String>>) {
-    let mut reader = csv::Reader::from_path(path).unwrap();
-    let header: Vec<String> = reader
-        .headers()
-        .unwrap()
-        .iter()
-        .map(str::to_string)
-        .collect();
-    let rows = reader
-        .records()
-        .map(|r| {
-            let r = r.unwrap();
-            header
-                .iter()
-                .cloned()
-                .zip(r.iter().map(str::to_string))
-                .collect()
-        })
-        .collect();
-    (header, rows)
-}
 
 #[test]
 fn pick_place_bench_writes_rows_summary_and_plot() {

@@ -12,7 +12,7 @@ use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{lgp, root, stderr};
+use common::{lgp, read_csv, root, stderr};
 
 /// The columns a run's outcome is judged by (times vary from run to run; these must not).
 const OUTCOME: [&str; 10] = [
@@ -29,23 +29,7 @@ const OUTCOME: [&str; 10] = [
 ];
 
 fn runs(dir: &Path) -> Vec<HashMap<String, String>> {
-    let mut reader = csv::Reader::from_path(dir.join("runs.csv")).unwrap();
-    let header: Vec<String> = reader
-        .headers()
-        .unwrap()
-        .iter()
-        .map(str::to_string)
-        .collect();
-    reader
-        .records()
-        .map(|r| {
-            header
-                .iter()
-                .cloned()
-                .zip(r.unwrap().iter().map(str::to_string))
-                .collect()
-        })
-        .collect()
+    read_csv(&dir.join("runs.csv")).1
 }
 
 fn outcomes(dir: &Path) -> Vec<Vec<String>> {
