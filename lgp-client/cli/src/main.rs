@@ -909,9 +909,6 @@ fn bench_command(a: &BenchArgs) -> anyhow::Result<()> {
 }
 
 fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
-    use std::io::IsTerminal;
-
-    use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
     use lgp::plan::PlanOptions;
     use lgp::search::Mode;
     use lgp_tools::bench::{self, BenchConfig, Progress};
@@ -963,27 +960,8 @@ fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
     }
     let share = shard.share(a.runs);
     progress!(
-        "scenario {name}: {} runs per mode (seeds {}..={}{}), modes {}, {} job(s){}{}",
-        share,
-        seeds.start,
-        seeds.end - 1,
-        if shard == Shard::WHOLE {
-            String::new()
-        } else {
-            format!(", shard {shard}")
-        },
-        a.modes,
-        a.jobs,
-        if a.fresh_graph {
-            ", each rlgp run on the graph as built"
-        } else {
-            ""
-        },
-        if resumed.rows.is_empty() {
-            String::new()
-        } else {
-            format!(", {} run(s) already done", resumed.rows.len())
-        }
+        "{}",
+        bench_start_line(&name, a, share, &seeds, shard, resumed.rows.len())
     );
     // Baseline runs ask the graph nothing: it is opened only for rlgp.
     let source = if modes.contains(&Mode::Rlgp) {
@@ -996,19 +974,7 @@ fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    manifest.reachability = match (&source, &a.db) {
-        (None, _) => "not used (baseline only)".to_string(),
-        (Some(ReachSource::Server { url, .. }), _) => format!("reach-server at {url}"),
-        (Some(ReachSource::Fresh { opened, .. }), _) => {
-            format!("in-process, each run on a copy of the graph as built ({opened})")
-        }
-        (Some(ReachSource::InProcess(_, opened)), Some(db)) => {
-            format!("in-process, library in {} ({opened})", db.display())
-        }
-        (Some(ReachSource::InProcess(_, opened)), None) => {
-            format!("in-process, in memory ({opened})")
-        }
-    };
+    manifest.reachability = reachability_text(source.as_ref(), a.db.as_deref());
     shard::write_manifest(out, &manifest)?;
     let journal = Mutex::new(JournalWriter::open(out, resumed.keep)?);
     let config = BenchConfig {
@@ -1021,38 +987,8 @@ fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
         fresh_graph: a.fresh_graph,
     };
 
-    let shown = std::io::stderr().is_terminal() && !QUIET.load(Ordering::Relaxed);
-    let multi = MultiProgress::with_draw_target(if shown {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    });
-    let style = ProgressStyle::with_template("{msg:<24} [{bar:30}] {elapsed}")
-        .map(|s| s.progress_chars("=> "))
-        .unwrap_or_else(|_| ProgressStyle::default_bar());
-    let bars: Vec<(Mode, ProgressBar)> = modes
-        .iter()
-        .map(|&m| {
-            let bar = multi.add(ProgressBar::new(share).with_style(style.clone()));
-            bar.set_message(format!("{} 0/{share} ok 0", m.as_str()));
-            (m, bar)
-        })
-        .collect();
-    let progress = |p: &Progress| {
-        if let Some((_, bar)) = bars.iter().find(|(m, _)| *m == p.mode) {
-            bar.set_position(p.done);
-            bar.set_message(format!(
-                "{} {}/{} ok {}",
-                p.mode.as_str(),
-                p.done,
-                p.total,
-                p.ok
-            ));
-            if p.done == p.total {
-                bar.finish();
-            }
-        }
-    };
+    let bars = ModeBars::new(&modes, share);
+    let progress = |p: &Progress| bars.update(p);
     let make = || -> Result<Box<dyn ReachOracle + Send>, String> {
         match &source {
             Some(s) => s.oracle().map_err(|e| e.to_string()),
@@ -1074,9 +1010,7 @@ fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
         &record,
         &progress,
     )?;
-    for (_, bar) in &bars {
-        bar.finish();
-    }
+    bars.finish();
     if let Some(ReachSource::InProcess(engine, _)) = &source {
         // Keep the repairs of this bench with its library when there is a --db.
         engine.flush()?;
@@ -1085,6 +1019,114 @@ fn bench_run(a: &BenchRunArgs) -> anyhow::Result<()> {
     rows.extend(new_rows);
     shard::sort_rows(&mut rows, &manifest.modes);
     write_bench(out, &manifest, &rows)
+}
+
+/// The bench's first progress line: what runs, on which seeds and graph, what is done already.
+fn bench_start_line(
+    name: &str,
+    a: &BenchRunArgs,
+    share: u64,
+    seeds: &std::ops::Range<u64>,
+    shard: lgp_tools::shard::Shard,
+    done: usize,
+) -> String {
+    let shard_text = if shard == lgp_tools::shard::Shard::WHOLE {
+        String::new()
+    } else {
+        format!(", shard {shard}")
+    };
+    let graph = if a.fresh_graph {
+        ", each rlgp run on the graph as built"
+    } else {
+        ""
+    };
+    let done = if done == 0 {
+        String::new()
+    } else {
+        format!(", {done} run(s) already done")
+    };
+    format!(
+        "scenario {name}: {share} runs per mode (seeds {}..={}{shard_text}), modes {}, {} job(s){graph}{done}",
+        seeds.start,
+        seeds.end - 1,
+        a.modes,
+        a.jobs,
+    )
+}
+
+/// Where the bench's rlgp runs get their reachability answers, for bench.json and the summary.
+fn reachability_text(source: Option<&ReachSource>, db: Option<&Path>) -> String {
+    match (source, db) {
+        (None, _) => "not used (baseline only)".to_string(),
+        (Some(ReachSource::Server { url, .. }), _) => format!("reach-server at {url}"),
+        (Some(ReachSource::Fresh { opened, .. }), _) => {
+            format!("in-process, each run on a copy of the graph as built ({opened})")
+        }
+        (Some(ReachSource::InProcess(_, opened)), Some(db)) => {
+            format!("in-process, library in {} ({opened})", db.display())
+        }
+        (Some(ReachSource::InProcess(_, opened)), None) => {
+            format!("in-process, in memory ({opened})")
+        }
+    }
+}
+
+/// One progress bar per mode on stderr (hidden when stderr is not a terminal, or with -q).
+struct ModeBars {
+    bars: Vec<(lgp::search::Mode, indicatif::ProgressBar)>,
+    // Draws the bars; kept for as long as they are.
+    _multi: indicatif::MultiProgress,
+}
+
+impl ModeBars {
+    fn new(modes: &[lgp::search::Mode], share: u64) -> ModeBars {
+        use std::io::IsTerminal;
+
+        use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+        let shown = std::io::stderr().is_terminal() && !QUIET.load(Ordering::Relaxed);
+        let multi = MultiProgress::with_draw_target(if shown {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        });
+        let style = ProgressStyle::with_template("{msg:<24} [{bar:30}] {elapsed}")
+            .map(|s| s.progress_chars("=> "))
+            .unwrap_or_else(|_| ProgressStyle::default_bar());
+        let bars = modes
+            .iter()
+            .map(|&m| {
+                let bar = multi.add(ProgressBar::new(share).with_style(style.clone()));
+                bar.set_message(format!("{} 0/{share} ok 0", m.as_str()));
+                (m, bar)
+            })
+            .collect();
+        ModeBars {
+            bars,
+            _multi: multi,
+        }
+    }
+
+    fn update(&self, p: &lgp_tools::bench::Progress) {
+        if let Some((_, bar)) = self.bars.iter().find(|(m, _)| *m == p.mode) {
+            bar.set_position(p.done);
+            bar.set_message(format!(
+                "{} {}/{} ok {}",
+                p.mode.as_str(),
+                p.done,
+                p.total,
+                p.ok
+            ));
+            if p.done == p.total {
+                bar.finish();
+            }
+        }
+    }
+
+    fn finish(&self) {
+        for (_, bar) in &self.bars {
+            bar.finish();
+        }
+    }
 }
 
 /// `lgp bench merge`: the shards' runs, checked to make one whole bench, written as it would.

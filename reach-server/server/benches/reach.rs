@@ -462,7 +462,9 @@ fn timed_heuristic(
     })
 }
 
-/// The gRPC benchmarks, baselines and throughput runs.
+/// The gRPC benchmarks, baselines and throughput runs. One function of numbered steps (about
+/// 180 lines): the steps share one runtime, server, channel and the library the earlier steps
+/// filled, and each reads as a paragraph of the report BENCHMARKS.md quotes.
 fn bench_grpc(c: &mut Criterion, ws: &Arc<Workspace>, snap: &GraphSnapshot, quick: bool) {
     let n_calls = if quick { 200 } else { PERCENTILE_CALLS };
     let rt = tokio::runtime::Builder::new_multi_thread()
