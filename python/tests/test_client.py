@@ -144,6 +144,23 @@ def test_heuristic_reachable_and_unreachable(
     assert h2.reasons == h.reasons[:2]
 
 
+def test_heuristic_answers_of_another_length_are_refused() -> None:
+    from rlgp._proto.reach.v1 import reach_pb2 as pb
+    from rlgp.client import _check_heuristic_lengths
+
+    whole = pb.QueryHeuristicResponse(
+        costs=[1.0, 2.0], reasons=["", ""], from_library=[False, True], points_reachable=[True, True]
+    )
+    _check_heuristic_lengths(whole, 2)
+    for name in ("costs", "reasons", "from_library", "points_reachable"):
+        short = pb.QueryHeuristicResponse()
+        short.CopyFrom(whole)
+        del getattr(short, name)[-1]
+        with pytest.raises(rlgp.ReachError) as e:
+            _check_heuristic_lengths(short, 2)
+        assert e.value.code == "INTERNAL" and f"{name} has 1 entries for 2 pairs" in e.value.message
+
+
 def test_heuristic_empty_batch(client: rlgp.ReachClient) -> None:
     h = client.heuristic([])
     assert h.costs.shape == (0,) and h.reasons == [] and h.from_library.shape == (0,)

@@ -121,6 +121,42 @@ fn engine_error(e: EngineError) -> OracleError {
     }
 }
 
+impl From<reach_core::engine::HeuristicAnswer> for Reach {
+    fn from(a: reach_core::engine::HeuristicAnswer) -> Reach {
+        let reach_core::engine::HeuristicAnswer {
+            cost,
+            reason,
+            from_library,
+            reachable,
+        } = a;
+        Reach {
+            cost,
+            reason,
+            from_library,
+            reachable,
+        }
+    }
+}
+
+/// The path's configurations, positions, cost and source (its repairs are the server's own).
+impl From<reach_core::engine::PathResult> for Waypoints {
+    fn from(r: reach_core::engine::PathResult) -> Waypoints {
+        let reach_core::engine::PathResult {
+            path,
+            positions,
+            cost,
+            from_library,
+            repairs: _,
+        } = r;
+        Waypoints {
+            configurations: path,
+            positions,
+            cost,
+            from_library,
+        }
+    }
+}
+
 impl ReachOracle for InProcess {
     fn signature(&self) -> String {
         self.engine.workspace().signature().to_string()
@@ -128,25 +164,12 @@ impl ReachOracle for InProcess {
 
     fn heuristic(&self, pairs: &[(Point3<f64>, Point3<f64>)]) -> Result<Vec<Reach>, OracleError> {
         let answers = self.engine.heuristic(pairs, None).map_err(engine_error)?;
-        Ok(answers
-            .into_iter()
-            .map(|a| Reach {
-                cost: a.cost,
-                reason: a.reason,
-                from_library: a.from_library,
-                reachable: a.reachable,
-            })
-            .collect())
+        Ok(answers.into_iter().map(Reach::from).collect())
     }
 
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
         let r = self.engine.query_path(start, goal).map_err(engine_error)?;
-        Ok(Waypoints {
-            configurations: r.path,
-            positions: r.positions,
-            cost: r.cost,
-            from_library: r.from_library,
-        })
+        Ok(Waypoints::from(r))
     }
 
     fn anchored_waypoints(
@@ -158,12 +181,7 @@ impl ReachOracle for InProcess {
             .engine
             .query_path_anchored(start.0, goal.0, Some(start.1), Some(goal.1), &Stop::never())
             .map_err(engine_error)?;
-        Ok(Waypoints {
-            configurations: r.path,
-            positions: r.positions,
-            cost: r.cost,
-            from_library: r.from_library,
-        })
+        Ok(Waypoints::from(r))
     }
 }
 
@@ -417,20 +435,10 @@ impl ReachOracle for Grpc {
             .block_on(client.query_heuristic(request))
             .map_err(|s| status_error(&s))?
             .into_inner();
-        Ok(r.costs
-            .iter()
-            .enumerate()
-            .map(|(i, &cost)| Reach {
-                cost,
-                reason: r.reasons.get(i).cloned().unwrap_or_default(),
-                from_library: r.from_library.get(i).copied().unwrap_or(false),
-                reachable: r
-                    .points_reachable
-                    .get(i)
-                    .copied()
-                    .unwrap_or(cost.is_finite()),
-            })
-            .collect())
+        let answers = r
+            .answers(pairs.len())
+            .map_err(|e| OracleError::Service(e.to_string()))?;
+        Ok(answers.into_iter().map(Reach::from).collect())
     }
 
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
@@ -506,12 +514,9 @@ impl Grpc {
             .block_on(client.query_path(request))
             .map_err(|s| status_error(&s))?
             .into_inner();
-        Ok(Waypoints {
-            configurations: r.path.into_iter().map(|c| c.q).collect(),
-            positions: r.positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
-            cost: r.cost,
-            from_library: r.from_library,
-        })
+        let r = reach_core::engine::PathResult::try_from(r)
+            .map_err(|e| OracleError::Service(e.to_string()))?;
+        Ok(Waypoints::from(r))
     }
 }
 

@@ -121,6 +121,17 @@ def _latency(m: pb.LatencySummary) -> Latency:
     return Latency(count=m.count, p50_us=m.p50_us, p99_us=m.p99_us, max_us=m.max_us)
 
 
+
+def _check_heuristic_lengths(r: Any, asked: int) -> None:
+    """Every list of a QueryHeuristic answer holds one entry per pair asked; else the answers
+    would be misaligned with the pairs. Raises :class:`ReachError` (``INTERNAL``) naming the list."""
+    for name in ("costs", "reasons", "from_library", "points_reachable"):
+        got = len(getattr(r, name))
+        if got != asked:
+            raise ReachError(
+                "INTERNAL", f"QueryHeuristic answer: {name} has {got} entries for {asked} pairs"
+            )
+
 class ReachClient:
     """A connection to a ``reach-server``.
 
@@ -348,6 +359,7 @@ class ReachClient:
                 if lo:
                     e = InvalidArgument(e.code, _shift_pair_index(e.message, lo))
                 raise e from None
+            _check_heuristic_lengths(r, len(chunk))
             costs.extend(r.costs)
             reasons.extend(r.reasons)
             from_library.extend(r.from_library)

@@ -192,6 +192,23 @@ impl From<reach_core::graph::Repairs> for Repairs {
     }
 }
 
+impl From<Repairs> for reach_core::graph::Repairs {
+    fn from(r: Repairs) -> reach_core::graph::Repairs {
+        let Repairs {
+            edges_checked,
+            edges_removed,
+            nodes_enhanced,
+            replans,
+        } = r;
+        reach_core::graph::Repairs {
+            edges_checked,
+            edges_removed,
+            nodes_enhanced,
+            replans,
+        }
+    }
+}
+
 impl From<reach_core::engine::PathResult> for QueryPathResponse {
     fn from(r: reach_core::engine::PathResult) -> QueryPathResponse {
         let reach_core::engine::PathResult {
@@ -334,6 +351,107 @@ pub enum WireError {
         /// The other end.
         to: u32,
     },
+    /// A QueryHeuristic answer whose list `list` does not hold one entry per pair asked.
+    #[error("QueryHeuristic answer: {list} has {got} entries for {asked} pairs")]
+    HeuristicLength {
+        /// The list's field name.
+        list: &'static str,
+        /// Its length.
+        got: usize,
+        /// Pairs asked.
+        asked: usize,
+    },
+    /// A QueryPath answer that is not a path: no configuration, a position per configuration
+    /// missing, configurations of different lengths, or a cost that is not a finite number
+    /// of at least 0.
+    #[error("QueryPath answer: {0}")]
+    BadPath(String),
+}
+
+impl QueryHeuristicResponse {
+    /// The answers, one per pair asked, in order: each of the four lists must hold exactly
+    /// `asked` entries (a server that sent fewer would otherwise leave pairs without a cost).
+    ///
+    /// # Errors
+    /// [`WireError::HeuristicLength`] naming the first list of another length.
+    pub fn answers(
+        self,
+        asked: usize,
+    ) -> Result<Vec<reach_core::engine::HeuristicAnswer>, WireError> {
+        let QueryHeuristicResponse {
+            costs,
+            reasons,
+            from_library,
+            points_reachable,
+        } = self;
+        for (list, got) in [
+            ("costs", costs.len()),
+            ("reasons", reasons.len()),
+            ("from_library", from_library.len()),
+            ("points_reachable", points_reachable.len()),
+        ] {
+            if got != asked {
+                return Err(WireError::HeuristicLength { list, got, asked });
+            }
+        }
+        Ok(costs
+            .into_iter()
+            .zip(reasons)
+            .zip(from_library.into_iter().zip(points_reachable))
+            .map(|((cost, reason), (from_library, reachable))| {
+                reach_core::engine::HeuristicAnswer {
+                    cost,
+                    reason,
+                    from_library,
+                    reachable,
+                }
+            })
+            .collect())
+    }
+}
+
+/// A QueryPath answer from the wire, checked to be a path (repairs absent count as none).
+impl TryFrom<QueryPathResponse> for reach_core::engine::PathResult {
+    type Error = WireError;
+
+    fn try_from(r: QueryPathResponse) -> Result<reach_core::engine::PathResult, WireError> {
+        let QueryPathResponse {
+            path,
+            cost,
+            from_library,
+            positions,
+            repairs,
+        } = r;
+        let bad = |m: String| Err(WireError::BadPath(m));
+        let Some(first) = path.first() else {
+            return bad("no configuration".to_string());
+        };
+        let dof = first.q.len();
+        if let Some(i) = path.iter().position(|c| c.q.len() != dof) {
+            return bad(format!(
+                "configuration {i} has {} values, configuration 0 has {dof}",
+                path[i].q.len()
+            ));
+        }
+        if positions.len() != path.len() {
+            return bad(format!(
+                "{} positions for {} configurations",
+                positions.len(),
+                path.len()
+            ));
+        }
+        if !(cost.is_finite() && cost >= 0.0) {
+            return bad(format!("cost {cost} is not a finite number of at least 0"));
+        }
+        let repairs = repairs.map_or(reach_core::graph::Repairs::default(), Into::into);
+        Ok(reach_core::engine::PathResult {
+            path: path.into_iter().map(|c| c.q).collect(),
+            positions: positions.iter().map(|p| [p.x, p.y, p.z]).collect(),
+            cost,
+            from_library,
+            repairs,
+        })
+    }
 }
 
 /// The snapshot a [`Graph`] from the wire describes, for tools that draw or compare a served
@@ -596,5 +714,104 @@ mod tests {
                 z: 3.0
             })
         );
+    }
+
+    fn heuristic_answer(n: usize) -> QueryHeuristicResponse {
+        QueryHeuristicResponse {
+            costs: (0..n).map(|i| i as f64).collect(),
+            reasons: vec![String::new(); n],
+            from_library: vec![true; n],
+            points_reachable: vec![true; n],
+        }
+    }
+
+    #[test]
+    fn heuristic_answers_need_one_entry_per_pair_in_every_list() {
+        let answers = heuristic_answer(3).answers(3).unwrap();
+        assert_eq!(answers.len(), 3);
+        assert_eq!(answers[2].cost, 2.0);
+        assert!(answers[2].from_library && answers[2].reachable);
+        assert_eq!(
+            heuristic_answer(3).answers(4),
+            Err(WireError::HeuristicLength {
+                list: "costs",
+                got: 3,
+                asked: 4
+            })
+        );
+        for list in ["reasons", "from_library", "points_reachable"] {
+            let mut r = heuristic_answer(2);
+            match list {
+                "reasons" => r.reasons.pop().map(drop),
+                "from_library" => r.from_library.pop().map(drop),
+                _ => r.points_reachable.pop().map(drop),
+            };
+            let e = r.answers(2).unwrap_err();
+            assert_eq!(
+                e,
+                WireError::HeuristicLength {
+                    list,
+                    got: 1,
+                    asked: 2
+                }
+            );
+            assert!(e.to_string().contains(list), "{e}");
+        }
+    }
+
+    fn path_answer() -> QueryPathResponse {
+        QueryPathResponse {
+            path: vec![
+                Configuration { q: vec![0.0; 3] },
+                Configuration { q: vec![1.0; 3] },
+            ],
+            cost: 1.5,
+            from_library: false,
+            positions: vec![[0.0, 0.0, 1.0].into(), [1.0, 0.0, 1.0].into()],
+            repairs: Some(Repairs {
+                edges_checked: 4,
+                edges_removed: 1,
+                nodes_enhanced: 0,
+                replans: 1,
+            }),
+        }
+    }
+
+    #[test]
+    fn path_answers_are_checked_to_be_paths() {
+        let r = reach_core::engine::PathResult::try_from(path_answer()).unwrap();
+        assert_eq!(r.path, vec![vec![0.0; 3], vec![1.0; 3]]);
+        assert_eq!(r.positions[1], [1.0, 0.0, 1.0]);
+        assert_eq!(
+            (r.cost, r.repairs.edges_checked, r.repairs.replans),
+            (1.5, 4, 1)
+        );
+        let mut no_repairs = path_answer();
+        no_repairs.repairs = None;
+        let r = reach_core::engine::PathResult::try_from(no_repairs).unwrap();
+        assert_eq!(r.repairs, reach_core::graph::Repairs::default());
+
+        type Damage = fn(&mut QueryPathResponse);
+        let broken: [(&str, Damage); 6] = [
+            ("no configuration", |r| r.path.clear()),
+            ("configuration 1 has 2 values", |r| {
+                r.path[1].q.pop().map(drop).unwrap_or(())
+            }),
+            ("1 positions for 2 configurations", |r| {
+                r.positions.truncate(1)
+            }),
+            ("cost NaN", |r| r.cost = f64::NAN),
+            ("cost -1", |r| r.cost = -1.0),
+            ("cost inf", |r| r.cost = f64::INFINITY),
+        ];
+        for (want, damage) in broken {
+            let mut r = path_answer();
+            damage(&mut r);
+            let e = reach_core::engine::PathResult::try_from(r).unwrap_err();
+            assert!(
+                matches!(e, WireError::BadPath(_)) && e.to_string().contains(want),
+                "{want}: {e}"
+            );
+        }
     }
 }
