@@ -1,6 +1,7 @@
-//! Every shipped scenario plans and verifies in `rlgp` mode for several seeds (in-process graph),
-//! and on sorting instances whose blocks are out of reach from the near side the plan drives
-//! round the middle table.
+//! Every shipped scenario plans and verifies in `rlgp` mode (seed 1 of each in both modes, more
+//! seeds for the paper's scenarios; in-process graph), the verifier called again on each plan
+//! agrees, and on sorting instances whose blocks are out of reach from the near side the plan
+//! drives round the middle table.
 
 #![allow(clippy::unwrap_used)] // a failed unwrap is a failed test
 
@@ -57,6 +58,119 @@ fn assert_verified(name: &str, plans: &[(Task, Plan)]) {
         assert!(p.actions.len() >= 2 * goal, "{:?}", p.actions);
         assert!(p.metrics.heuristic_queries > 0, "rlgp asks the graph");
     }
+}
+
+/// Every scenario in `scenarios/`, each with a test of its own below (so they run side by side).
+const SHIPPED: [&str; 13] = [
+    "drawer_two",
+    "on_tray",
+    "pddlstream_blocked",
+    "pddlstream_packed",
+    "pick_place",
+    "room",
+    "room_walls",
+    "sorting",
+    "sorting_6",
+    "sorting_hsr",
+    "table_clearing",
+    "table_clearing_two",
+    "tables_with_walls",
+];
+
+#[test]
+fn the_list_of_shipped_scenarios_is_the_scenarios_folder() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios");
+    let mut found: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| {
+            let path = e.unwrap().path();
+            (path.extension()? == "toml")
+                .then(|| path.file_stem().unwrap().to_string_lossy().into_owned())
+        })
+        .collect();
+    found.sort();
+    assert_eq!(
+        found, SHIPPED,
+        "a scenario was added or removed: update SHIPPED and its test"
+    );
+}
+
+/// Seed 1 of `name` in both modes. rlgp must give a verified plan; baseline a verified plan or
+/// a typed failure without one (it fails room and room_walls, whose walls straight-line
+/// distances do not see). Every plan said verified is verified again from the task, the
+/// actions and the trajectory alone, and must pass.
+fn both_modes_of_seed_one(name: &str) {
+    use lgp::plan::PlanStatus;
+    use lgp::search::Mode;
+    use lgp::verify::verify_plan;
+
+    assert!(SHIPPED.contains(&name), "{name} is not in SHIPPED");
+    let rlgp = plan_seeds(name, &[1]);
+    assert_verified(name, &rlgp);
+    let task = Task::load(&scenario(name), 1).unwrap();
+    let options = PlanOptions {
+        mode: Mode::Baseline,
+        ..PlanOptions::default()
+    };
+    let baseline = plan(&task, None, &options);
+    if !baseline.success {
+        assert!(
+            matches!(
+                baseline.status,
+                PlanStatus::BudgetExhausted | PlanStatus::Infeasible
+            ),
+            "{name} baseline: {:?}",
+            baseline.status
+        );
+        let failure = baseline.failure.as_ref().unwrap();
+        assert!(
+            !failure.reason.is_empty(),
+            "{name} baseline: a failure says why"
+        );
+    }
+    let planned = rlgp.iter().map(|(t, p)| (t, p)).chain([(&task, &baseline)]);
+    for (task, p) in planned {
+        if !p.success {
+            continue;
+        }
+        let again = verify_plan(
+            task,
+            &p.actions,
+            p.trajectory.as_ref().unwrap(),
+            &PlanOptions::default().verify,
+        );
+        assert!(
+            again.ok && again.goal_holds,
+            "{name} {:?}: verified again: {:?}",
+            p.mode,
+            again.issues.first()
+        );
+    }
+}
+
+macro_rules! seed_one_in_both_modes {
+    ($($test:ident: $name:literal,)*) => {$(
+        #[test]
+        fn $test() {
+            both_modes_of_seed_one($name);
+        }
+    )*};
+}
+
+seed_one_in_both_modes! {
+    drawer_two_seed_one_in_both_modes: "drawer_two",
+    on_tray_seed_one_in_both_modes: "on_tray",
+    pddlstream_blocked_seed_one_in_both_modes: "pddlstream_blocked",
+    pddlstream_packed_seed_one_in_both_modes: "pddlstream_packed",
+    pick_place_seed_one_in_both_modes: "pick_place",
+    room_seed_one_in_both_modes: "room",
+    room_walls_seed_one_in_both_modes: "room_walls",
+    sorting_seed_one_in_both_modes: "sorting",
+    sorting_6_seed_one_in_both_modes: "sorting_6",
+    sorting_hsr_seed_one_in_both_modes: "sorting_hsr",
+    table_clearing_seed_one_in_both_modes: "table_clearing",
+    table_clearing_two_seed_one_in_both_modes: "table_clearing_two",
+    tables_with_walls_seed_one_in_both_modes: "tables_with_walls",
 }
 
 #[test]
