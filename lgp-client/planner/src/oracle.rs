@@ -17,19 +17,10 @@ use reach_api::proto::{self, PointPair};
 use reach_core::engine::{Engine, EngineError};
 use reach_core::stop::Stop;
 
-/// A reachability cost: the graph's path cost, or `+inf` with the reason when no path exists.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Reach {
-    /// Path cost (Eq. 3 summed along the path), `f64::INFINITY` when unreachable.
-    pub cost: f64,
-    /// Why there is no path (empty when there is one).
-    pub reason: String,
-    /// Whether the answer came from the solution library.
-    pub from_library: bool,
-    /// Whether both points can be reached at all (an infinite cost with `reachable` means the
-    /// graph has no path as it stands).
-    pub reachable: bool,
-}
+/// A reachability cost: the graph's path cost (Eq. 3 summed along the path), or `+inf` with
+/// the reason when no path exists; whether it came from the library, and whether both points
+/// can be reached at all. The engine's own answer type, so in-process and gRPC answers are one.
+pub use reach_core::engine::HeuristicAnswer as Reach;
 
 /// A waypoint path between two end-effector positions.
 #[derive(Debug, Clone, PartialEq)]
@@ -121,23 +112,6 @@ fn engine_error(e: EngineError) -> OracleError {
     }
 }
 
-impl From<reach_core::engine::HeuristicAnswer> for Reach {
-    fn from(a: reach_core::engine::HeuristicAnswer) -> Reach {
-        let reach_core::engine::HeuristicAnswer {
-            cost,
-            reason,
-            from_library,
-            reachable,
-        } = a;
-        Reach {
-            cost,
-            reason,
-            from_library,
-            reachable,
-        }
-    }
-}
-
 /// The path's configurations, positions, cost and source (its repairs are the server's own).
 impl From<reach_core::engine::PathResult> for Waypoints {
     fn from(r: reach_core::engine::PathResult) -> Waypoints {
@@ -163,8 +137,7 @@ impl ReachOracle for InProcess {
     }
 
     fn heuristic(&self, pairs: &[(Point3<f64>, Point3<f64>)]) -> Result<Vec<Reach>, OracleError> {
-        let answers = self.engine.heuristic(pairs, None).map_err(engine_error)?;
-        Ok(answers.into_iter().map(Reach::from).collect())
+        self.engine.heuristic(pairs, None).map_err(engine_error)
     }
 
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
@@ -435,10 +408,8 @@ impl ReachOracle for Grpc {
             .block_on(client.query_heuristic(request))
             .map_err(|s| status_error(&s))?
             .into_inner();
-        let answers = r
-            .answers(pairs.len())
-            .map_err(|e| OracleError::Service(e.to_string()))?;
-        Ok(answers.into_iter().map(Reach::from).collect())
+        r.answers(pairs.len())
+            .map_err(|e| OracleError::Service(e.to_string()))
     }
 
     fn waypoints(&self, start: &Point3<f64>, goal: &Point3<f64>) -> Result<Waypoints, OracleError> {
